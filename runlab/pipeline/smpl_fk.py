@@ -11,15 +11,16 @@ import torch
 from smplx.lbs import batch_rigid_transform, batch_rodrigues
 
 
-def joint_positions(
+def joint_frames(
     rest_joints: np.ndarray,
     parents: np.ndarray,
     rotations: np.ndarray,
     trans: np.ndarray,
-) -> np.ndarray:
-    """World joint positions (N, J, 3) for rest joints (J, 3), axis-angle (N, J, 3), trans (N, 3).
+) -> tuple[np.ndarray, np.ndarray]:
+    """World joint positions (N, J, 3) and orientations (N, J, 3, 3).
 
-    Matches smplx: the posed pelvis is at ``rest_joints[0] + trans`` rotated about itself.
+    Inputs: rest joints (J, 3), axis-angle rotations (N, J, 3), root translation (N, 3). Matches
+    smplx: the posed pelvis is at ``rest_joints[0] + trans``, rotated about itself.
     """
     n, j = rotations.shape[:2]
     if rest_joints.shape != (j, 3):
@@ -29,5 +30,16 @@ def joint_positions(
         rot = rot.reshape(n, j, 3, 3)
         joints = torch.as_tensor(rest_joints, dtype=torch.float64).expand(n, j, 3).contiguous()
         par = torch.as_tensor(parents, dtype=torch.long)
-        posed, _ = batch_rigid_transform(rot, joints, par, dtype=torch.float64)
-    return posed.numpy() + np.asarray(trans, dtype=np.float64)[:, None, :]
+        posed, rel = batch_rigid_transform(rot, joints, par, dtype=torch.float64)
+    positions = posed.numpy() + np.asarray(trans, dtype=np.float64)[:, None, :]
+    return positions, rel[..., :3, :3].numpy()
+
+
+def joint_positions(
+    rest_joints: np.ndarray,
+    parents: np.ndarray,
+    rotations: np.ndarray,
+    trans: np.ndarray,
+) -> np.ndarray:
+    """World joint positions (N, J, 3); see :func:`joint_frames`."""
+    return joint_frames(rest_joints, parents, rotations, trans)[0]

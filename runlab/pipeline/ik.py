@@ -1,0 +1,121 @@
+"""Whole-clip inverse kinematics of the G1 with mink.
+
+Frame tasks on the mapped bodies, a posture task toward the default pose, configuration and
+velocity limits, collision avoidance between the legs and between the arms and the torso; each
+frame starts from the previous solution and iterates until the step is below a tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from runlab.pipeline.retarget_config import RetargetConfig
+from runlab.pipeline.targets import IKTargets
+from runlab.robot import G1, resolve_model_path
+
+
+class IKDivergedError(RuntimeError):
+    """The solver could not follow the targets (a clip-level failure, recorded with the clip)."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    qpos: np.ndarray  # (T, 36) MuJoCo layout
+    iterations: np.ndarray  # (T,) solver iterations per frame
+    converged: np.ndarray  # (T,) bool
+    solve_seconds: float
+    iteration_seconds: float  # mean wall time of one solver iteration
+
+
+def _geom_names(model: mujoco.MjModel, names: list[str]) -> list[str]:
+    for name in names:
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) < 0:
+            raise ValueError(f"collision pair names unknown geom {name!r} of the IK model")
+    return names
+
+
+class ClipIK:
+    """One IK problem per worker: tasks and limits are built once and re-targeted per frame."""
+
+    def __init__(self, config: RetargetConfig, g1: G1):
+        self.config = config
+        self.g1 = g1
+        cfg = config.section("ik")
+        self.model = mujoco.MjModel.from_xml_path(str(resolve_model_path(cfg["model_entry"])))
+        self.configuration = mink.Configuration(self.model)
+        self.tasks = [
+            mink.FrameTask(b.robot, "body", b.position_cost, b.orientation_cost, lm_damping=1.0)
+            for b in config.bodies
+        ]
+        self.base_costs = np.array([b.position_cost for b in config.bodies])
+        self.posture = mink.PostureTask(self.model, cost=cfg["posture_cost"])
+        self.posture.set_target(g1.default_qpos(cfg["posture_pose"]))
+        coll = cfg["collision"]
+        pairs = [(_geom_names(self.model, a), _geom_names(self.model, b)) for a, b in coll["pairs"]]
+        vel = {n: v * cfg["velocity_limit_scale"] for n, v in zip(g1.joint_names, g1.velocity_limit,
+                                                                 strict=True)}  # fmt: skip
+        self.limits = [
+            mink.ConfigurationLimit(self.model),
+            mink.VelocityLimit(self.model, vel),
+            mink.CollisionAvoidanceLimit(
+                self.model,
+                pairs,
+                gain=coll["gain"],
+                minimum_distance_from_collisions=coll["minimum_distance"],
+                collision_detection_distance=coll["detection_distance"],
+            ),
+        ]
+        self.feet = {side: i for i, b in enumerate(config.bodies) if (side := b.foot)}
+
+    def _initial_qpos(self, targets: IKTargets) -> np.ndarray:
+        q = self.g1.default_qpos(self.config.section("ik")["posture_pose"])
+        q[:3] = targets.position[0, 0]
+        yaw = np.arctan2(targets.rotation[0, 0, 1, 0], targets.rotation[0, 0, 0, 0])
+        q[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        return q
+
+    def solve(self, targets: IKTargets, fps: float) -> IKResult:
+        import time
+
+        cfg = self.config.section("ik")
+        n, k = targets.position.shape[:2]
+        quats = Rotation.from_matrix(targets.rotation.reshape(-1, 3, 3)).as_quat(scalar_first=True)
+        poses = np.concatenate([quats.reshape(n, k, 4), targets.position], axis=-1)
+        dt = 1.0 / fps
+        tasks = [*self.tasks, self.posture]
+        self.configuration.update(self._initial_qpos(targets))
+        qpos = np.empty((n, self.model.nq))
+        iterations = np.zeros(n, dtype=np.int32)
+        converged = np.zeros(n, dtype=bool)
+        iter_time = 0.0
+        start = time.perf_counter()
+        for t in range(n):
+            for i, task in enumerate(self.tasks):
+                task.set_target(mink.SE3(wxyz_xyz=poses[t, i]))
+            for s, side in enumerate(("left", "right")):
+                boost = 2.0 if targets.contacts[t, s] else 1.0
+                self.tasks[self.feet[side]].set_position_cost(self.base_costs[self.feet[side]] * boost)
+            budget = cfg["max_iterations"] * (5 if t == 0 else 1)
+            for it in range(budget):
+                tic = time.perf_counter()
+                try:
+                    v = mink.solve_ik(self.configuration, tasks, dt, cfg["solver"],
+                                      damping=cfg["damping"], limits=self.limits)  # fmt: skip
+                except mink.NoSolutionFound as exc:
+                    raise IKDivergedError(f"frame {t}: QP infeasible ({exc})") from exc
+                self.configuration.integrate_inplace(v, dt)
+                iter_time += time.perf_counter() - tic
+                iterations[t] = it + 1
+                if np.abs(v[6:]).max() * dt < cfg["step_tolerance"]:
+                    converged[t] = True
+                    break
+            qpos[t] = self.configuration.q
+        solve = time.perf_counter() - start
+        if not np.all(np.isfinite(qpos)):
+            raise IKDivergedError("non-finite joint angles")
+        return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1))

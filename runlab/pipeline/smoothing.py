@@ -1,0 +1,34 @@
+"""Zero-phase low-pass smoothing: forward-backward filtering removes jitter without lag."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import butter, sosfiltfilt
+
+
+def lowpass(x: np.ndarray, fps: float, cutoff_hz: float, order: int = 2) -> np.ndarray:
+    """Butterworth low-pass applied forwards and backwards along axis 0 (zero phase)."""
+    if cutoff_hz <= 0 or cutoff_hz >= fps / 2:
+        return x.copy()
+    sos = butter(order, cutoff_hz, fs=fps, output="sos")
+    padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
+    if padlen < 1:
+        return x.copy()
+    return sosfiltfilt(sos, x, axis=0, padlen=padlen)
+
+
+def smooth_qpos(
+    qpos: np.ndarray, fps: float, cutoff_hz: float, order: int, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """Smooth base position, base orientation and joint angles; joints stay within limits."""
+    out = qpos.copy()
+    out[:, :3] = lowpass(qpos[:, :3], fps, cutoff_hz, order)
+    out[:, 7:] = np.clip(lowpass(qpos[:, 7:], fps, cutoff_hz, order), lower, upper)
+    # Sign-continuous quaternion components are smooth for smooth motion; filter and renormalise.
+    quat = qpos[:, 3:7].copy()
+    flips = np.cumsum(np.sum(quat[1:] * quat[:-1], axis=1) < 0) % 2
+    quat[1:][flips == 1] *= -1
+    quat = lowpass(quat, fps, cutoff_hz, order)
+    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+    out[:, 3:7] = quat
+    return out

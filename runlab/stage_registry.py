@@ -1,0 +1,87 @@
+"""Every stage runlab has, in pipeline order. Imports are lazy so listing stages is instant."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from runlab.stages import Option, Stage, StageContext
+
+
+def _lazy(target: str) -> Callable[..., Any]:
+    module, _, name = target.partition(":")
+
+    def call(*args: Any, **kwargs: Any) -> Any:
+        return getattr(importlib.import_module(module), name)(*args, **kwargs)
+
+    call.__name__ = name
+    return call
+
+
+def _source_files(ctx: StageContext) -> list[Path]:
+    """The user's source files, or the fixtures stage's summary (a target doit knows about)."""
+    source = ctx.options.get("source")
+    if not source:
+        return [ctx.summary_path("fixtures")]
+    root = Path(source)
+    if root.is_file():
+        return [root]
+    return sorted(p for p in root.rglob("*") if p.is_file())
+
+
+JSON = Option("--json", "write the stage summary (counts, metrics, output locations) to this file")
+
+STAGES: tuple[Stage, ...] = (
+    Stage(
+        name="fixtures",
+        help="generate the AMASS-format locomotion fixtures and the synthetic body models",
+        run=_lazy("runlab.pipeline.fixtures_stage:run"),
+        configs=("fixtures.toml", "body/synthetic_skeleton.toml"),
+        code=(
+            "runlab/pipeline/fixtures.py",
+            "runlab/pipeline/gait.py",
+            "runlab/pipeline/synthetic_body.py",
+            "runlab/pipeline/skeleton.py",
+        ),
+        options=(
+            JSON,
+            Option("--small", "the small test set instead of the default set", None, False,
+                   "store_true"),
+        ),  # fmt: skip
+        render=_lazy("runlab.pipeline.fixtures_stage:render"),
+    ),
+    Stage(
+        name="retarget",
+        help="retarget human clips (default: the fixtures) to the G1 into the clip store",
+        run=_lazy("runlab.pipeline.retarget_stage:run"),
+        requires=("fixtures",),
+        configs=("retarget/g1.toml", "retarget/targets.toml", "robot/g1.toml"),
+        code=tuple(f"runlab/pipeline/{m}.py" for m in (
+            "retarget", "ik", "targets", "scale_fit", "contacts", "smoothing", "kinematics",
+            "quality", "batch", "clip_job", "human_amass", "amass", "resample", "body_model",
+        )),  # fmt: skip
+        options=(
+            JSON,
+            Option("--source", "folder (or file) of clips in any supported format"),
+            Option("--body-models", "folder with SMPL-H / SMPL-X model files (default: synthetic)"),
+            Option("--workers", "parallel worker processes", int, 1),
+            Option("--backend", "local, process or ray", str, "process"),
+            Option("--ray-address", "Ray cluster address (default: start a local instance)"),
+            Option("--store", "clip store folder (default: <data>/store)"),
+            Option("--set", "override a retarget config value, e.g. --set ik.max_iterations=4",
+                   str, None, "append"),
+        ),  # fmt: skip
+        inputs=_source_files,
+        needs=lambda ctx: () if ctx.options.get("source") else ("fixtures",),
+        render=_lazy("runlab.pipeline.retarget_stage:render"),
+    ),
+)
+
+
+def get_stage(name: str) -> Stage:
+    for stage in STAGES:
+        if stage.name == name:
+            return stage
+    raise KeyError(name)

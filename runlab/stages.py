@@ -1,0 +1,84 @@
+"""The pipeline stages as data: what each needs, reads, and runs.
+
+``workflow.py`` turns these into doit tasks (file dependencies, targets, config-change detection),
+so a stage whose inputs, configuration and code are unchanged is skipped.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from runlab.paths import ASSETS, REPO_ROOT
+
+
+@dataclass
+class StageContext:
+    """What a stage run gets: the data root and its command-line options."""
+
+    data_root: Path
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def summaries(self) -> Path:
+        return self.data_root / "summaries"
+
+    def summary_path(self, stage: str) -> Path:
+        return self.summaries / f"{stage}.json"
+
+
+@dataclass(frozen=True)
+class Option:
+    flag: str
+    help: str
+    type: Callable[[str], Any] | None = str
+    default: Any = None
+    action: str | None = None
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    help: str
+    run: Callable[[StageContext], dict[str, Any]]
+    requires: tuple[str, ...] = ()
+    configs: tuple[str, ...] = ()  # files under assets/
+    code: tuple[str, ...] = ()  # source files (relative to the repo) whose change reruns the stage
+    options: tuple[Option, ...] = ()
+    inputs: Callable[[StageContext], list[Path]] = lambda ctx: []
+    render: Callable[[dict[str, Any]], Any] | None = None
+    # Stages needed for this run; by default ``requires``. A stage given its own input can drop
+    # the stage that would have made the default one.
+    needs: Callable[[StageContext], tuple[str, ...]] | None = None
+
+    def required(self, ctx: StageContext) -> tuple[str, ...]:
+        return self.needs(ctx) if self.needs else self.requires
+
+    def dependency_files(self, ctx: StageContext) -> list[str]:
+        files = [ASSETS / c for c in self.configs] + [REPO_ROOT / c for c in self.code]
+        return sorted({str(p) for p in files} | {str(p) for p in self.inputs(ctx)})
+
+
+def write_summary(ctx: StageContext, stage: str, summary: dict[str, Any]) -> Path:
+    """Write a stage summary atomically (a half-written summary must never look complete)."""
+    path = ctx.summary_path(stage)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(summary, indent=2, sort_keys=True, default=_json_default) + "\n")
+    tmp.replace(path)
+    return path
+
+
+def _json_default(obj: Any) -> Any:
+    import numpy as np
+
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
