@@ -74,8 +74,8 @@ def _run(stage: Stage, ctx: StageContext, force: bool) -> int:
     for other in STAGES:
         defaults = {o.flag.lstrip("-").replace("-", "_"): o.default for o in other.options}
         other_ctx = ctx if other.name == stage.name else StageContext(ctx.data_root, defaults)
-        tasks[f"task_{other.name.replace('-', '_')}"] = (
-            lambda s=other, c=other_ctx: _task(s, c, ran)
+        tasks[f"task_{other.name.replace('-', '_')}"] = lambda s=other, c=other_ctx: _task(
+            s, c, ran
         )
     ctx.data_root.mkdir(parents=True, exist_ok=True)
     db = ctx.data_root / ".doit.db"

@@ -149,7 +149,9 @@ def _poses(
             if key == "base_height":
                 continue
             if key not in names:
-                raise RobotModelError(f"{ROBOT_CONFIG}: pose {pose_name!r} names unknown joint {key!r}")
+                raise RobotModelError(
+                    f"{ROBOT_CONFIG}: pose {pose_name!r} names unknown joint {key!r}"
+                )
             i = names.index(key)
             q[i] = value
             j = int(perm[i])

@@ -47,9 +47,14 @@ STAGES: tuple[Stage, ...] = (
         ),
         options=(
             JSON,
-            Option("--small", "the small test set instead of the default set", None, False,
-                   "store_true"),
-        ),  # fmt: skip
+            Option(
+                "--small",
+                "the small test set instead of the default set",
+                None,
+                False,
+                "store_true",
+            ),
+        ),
         render=_lazy("runlab.pipeline.fixtures_stage:render"),
     ),
     Stage(
@@ -58,10 +63,25 @@ STAGES: tuple[Stage, ...] = (
         run=_lazy("runlab.pipeline.retarget_stage:run"),
         requires=("fixtures",),
         configs=("retarget/g1.toml", "retarget/targets.toml", "robot/g1.toml"),
-        code=tuple(f"runlab/pipeline/{m}.py" for m in (
-            "retarget", "ik", "targets", "scale_fit", "contacts", "smoothing", "kinematics",
-            "quality", "batch", "clip_job", "human_amass", "amass", "resample", "body_model",
-        )),  # fmt: skip
+        code=tuple(
+            f"runlab/pipeline/{m}.py"
+            for m in (
+                "retarget",
+                "ik",
+                "targets",
+                "scale_fit",
+                "contacts",
+                "smoothing",
+                "kinematics",
+                "quality",
+                "batch",
+                "clip_job",
+                "human_amass",
+                "amass",
+                "resample",
+                "body_model",
+            )
+        ),
         options=(
             JSON,
             Option("--source", "folder (or file) of clips in any supported format"),
@@ -70,9 +90,14 @@ STAGES: tuple[Stage, ...] = (
             Option("--backend", "local, process or ray", str, "process"),
             Option("--ray-address", "Ray cluster address (default: start a local instance)"),
             Option("--store", "clip store folder (default: <data>/store)"),
-            Option("--set", "override a retarget config value, e.g. --set ik.max_iterations=4",
-                   str, None, "append"),
-        ),  # fmt: skip
+            Option(
+                "--set",
+                "override a retarget config value, e.g. --set ik.max_iterations=4",
+                str,
+                None,
+                "append",
+            ),
+        ),
         inputs=_source_files,
         needs=lambda ctx: () if ctx.options.get("source") else ("fixtures",),
         render=_lazy("runlab.pipeline.retarget_stage:render"),

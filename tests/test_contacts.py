@@ -47,7 +47,7 @@ def test_walking_pattern_is_recovered():
 
 
 def test_ground_offset_does_not_matter():
-    heights, xs, truth = _gait(5, 20, 15, 0.12, 0.7)
+    heights, xs, _truth = _gait(5, 20, 15, 0.12, 0.7)
     np.testing.assert_array_equal(_detect(heights, xs), _detect(heights + 0.37, xs))
 
 
@@ -85,6 +85,6 @@ def test_hysteresis_switches_on_and_off():
 
 
 def test_flight_phase_leaves_both_feet_off():
-    heights, xs, truth = _gait(6, stance_frames=8, swing_frames=22, lift=0.18, step=1.0)
+    heights, xs, _truth = _gait(6, stance_frames=8, swing_frames=22, lift=0.18, step=1.0)
     mask = _detect(heights, xs)
     assert 0.2 < mask.mean() < 0.4

@@ -84,7 +84,7 @@ class ClipStore:
         table = DeltaTable(self.clips_uri)
         if version is not None:
             table.load_as_version(int(version))
-        return table.to_pyarrow_table()
+        return table.to_pyarrow_dataset().to_table()
 
     def frames(self, version: int | None = None, columns: list[str] | None = None) -> pa.Table:
         info = self.version_info(version)
@@ -92,7 +92,7 @@ class ClipStore:
             return FRAMES_SCHEMA.empty_table()
         table = DeltaTable(self.frames_uri)
         table.load_as_version(info.frames_version)
-        return table.to_pyarrow_table(columns=columns)
+        return table.to_pyarrow_dataset().to_table(columns=columns)
 
     def commit(
         self,

@@ -195,9 +195,13 @@ def _summary(source, store, version, found, up_to_date, stored, skipped, workers
         + [{"file": c, "reason": r} for c, r in skipped],
         "aggregate": aggregate(rows),
         "clips": [
-            {"clip_id": r["clip_id"], "frames": r.get("n_frames"),
-             "scale_fit": r.get("scale_fit"),
-             **{k: round(v, 3) for k, v in (r.get("metrics") or {}).items()}}
-            for r in rows if r.get("status") == "ok"
-        ],  # fmt: skip
+            {
+                "clip_id": r["clip_id"],
+                "frames": r.get("n_frames"),
+                "scale_fit": r.get("scale_fit"),
+                **{k: round(v, 3) for k, v in (r.get("metrics") or {}).items()},
+            }
+            for r in rows
+            if r.get("status") == "ok"
+        ],
     }

@@ -177,4 +177,8 @@ def _import_robot(job: ClipJob, g1, fps: float):
     ])  # fmt: skip
     metrics = quality_metrics(motion.qpos, kin, g1, contact)
     columns = _robot_columns(motion, kin, contact)
-    return columns, {"source_format": motion.source_format, "subject": job.path.parent.name}, metrics
+    return (
+        columns,
+        {"source_format": motion.source_format, "subject": job.path.parent.name},
+        metrics,
+    )

@@ -51,7 +51,9 @@ def foot_contacts(
     heights = points[..., 2]
     ground = np.percentile(heights, ground_percentile, axis=0)
     rel = heights - ground
-    vel = np.gradient(points[..., :2], 1.0 / fps, axis=0) if len(points) > 1 else points[..., :2] * 0
+    vel = (
+        np.gradient(points[..., :2], 1.0 / fps, axis=0) if len(points) > 1 else points[..., :2] * 0
+    )
     speed = np.linalg.norm(vel, axis=-1)
     low = rel < height_on
     slow = speed < speed_on

@@ -29,7 +29,9 @@ def _fmt(value: Any, spec: str = ".2f") -> str:
 
 
 def render(summary: dict[str, Any]):
-    table = Table(title=f"fixtures: {len(summary.get('clips', []))} clips in {summary.get('out_dir')}")
+    table = Table(
+        title=f"fixtures: {len(summary.get('clips', []))} clips in {summary.get('out_dir')}"
+    )
     for col in ("clip", "fps", "s", "speed m/s", "cadence spm", "duty", "skate cm/s", "pen. mm"):
         table.add_column(col)
     for clip in summary.get("clips", []):

@@ -57,15 +57,28 @@ def posed_rest(
         rest_smpl = human.rest_positions @ SMPL_TO_WORLD
         pos, rot = smpl_fk.joint_frames(rest_smpl, human.parents, local, np.zeros((1, 3)))
         return pos[0] @ SMPL_TO_WORLD.T, SMPL_TO_WORLD @ rot[0]
-    # Other skeletons: rotations given in the world-aligned rest frame, applied down the tree.
-    rel = Rotation.from_rotvec(local[0]).as_matrix()
-    glob = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    for j in range(n):
-        p = human.parents[j]
-        if p < 0:
-            glob[j], pos[j] = rel[j], human.rest_positions[j]
-        else:
-            glob[j] = glob[p] @ rel[j]
-            pos[j] = pos[p] + glob[p] @ (human.rest_positions[j] - human.rest_positions[p])
-    return pos, np.einsum("jab,jbc->jac", glob, human.rest_rotations)
+    # Other skeletons: first the canonical T-pose, then each rotation turns the joint's subtree
+    # about the joint, in the world frame (the config gives them in SMPL's frame).
+    from runlab.pipeline.tpose import canonical_tpose
+
+    pos, rot = canonical_tpose(
+        human.joint_names, human.parents, human.rest_positions, human.rest_rotations
+    )
+    for name, rotvec in pose.items():
+        if name not in human.joint_names:
+            continue
+        j = human.index(name)
+        turn = Rotation.from_rotvec(SMPL_TO_WORLD @ np.asarray(rotvec)).as_matrix()
+        subtree = [k for k in range(n) if _descends(human.parents, k, j)]
+        pos[subtree] = pos[j] + (pos[subtree] - pos[j]) @ turn.T
+        rot[subtree] = turn @ rot[subtree]
+    return pos, rot
+
+
+def _descends(parents: np.ndarray, k: int, j: int) -> bool:
+    """Whether joint k is j or below j."""
+    while k >= 0:
+        if k == j:
+            return True
+        k = int(parents[k])
+    return False

@@ -99,7 +99,9 @@ class ClipIK:
                 task.set_target(mink.SE3(wxyz_xyz=poses[t, i]))
             for s, side in enumerate(("left", "right")):
                 boost = 2.0 if targets.contacts[t, s] else 1.0
-                self.tasks[self.feet[side]].set_position_cost(self.base_costs[self.feet[side]] * boost)
+                self.tasks[self.feet[side]].set_position_cost(
+                    self.base_costs[self.feet[side]] * boost
+                )
             budget = cfg["max_iterations"] * (5 if t == 0 else 1)
             for it in range(budget):
                 tic = time.perf_counter()

@@ -78,7 +78,9 @@ def compute_kinematics(qpos: np.ndarray, fps: float, g1: G1) -> MotionKinematics
         for s, fid in enumerate(foot_ids):
             placement = data.oMf[fid]
             foot_pos[t, s] = placement.translation
-            sole_height[t, s] = (soles[s] @ placement.rotation.T + placement.translation)[:, 2].min()
+            sole_height[t, s] = (soles[s] @ placement.rotation.T + placement.translation)[
+                :, 2
+            ].min()
         com[t] = pin.centerOfMass(model, data, q_pin[t], False)
     heading = np.unwrap(yaw_from_quat(qpos[:, 3:7]))
     vel_world = time_derivative(qpos[:, :2], fps)

@@ -95,7 +95,11 @@ def config_from_raw(raw: dict[str, Any], path: str = "<config>") -> RetargetConf
     ordered: list[BodyMapEntry] = []
     while len(ordered) < len(entries):
         placed = {o.human for o in ordered}
-        ready = [e for e in entries if e not in ordered and (not e.chain_parent or e.chain_parent in placed)]
+        ready = [
+            e
+            for e in entries
+            if e not in ordered and (not e.chain_parent or e.chain_parent in placed)
+        ]
         if not ready:
             raise ConfigError(f"{path}: the body map's chains contain a cycle")
         ordered.extend(ready)

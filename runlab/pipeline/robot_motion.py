@@ -40,7 +40,9 @@ class RobotMotion:
         if set(joint_names) != set(self.joint_names) or len(joint_names) != len(self.joint_names):
             missing = sorted(set(joint_names) - set(self.joint_names))
             extra = sorted(set(self.joint_names) - set(joint_names))
-            raise ValueError(f"{self.source}: joint names differ (missing {missing}, extra {extra})")
+            raise ValueError(
+                f"{self.source}: joint names differ (missing {missing}, extra {extra})"
+            )
         idx = [self.joint_names.index(n) for n in joint_names]
         return RobotMotion(
             self.source, self.source_format, self.fps, self.root_pos, self.root_quat,

@@ -40,7 +40,9 @@ class ScaleFit:
 
     def as_dict(self) -> dict:
         return {
-            "scales": {g: round(float(s), 4) for g, s in zip(self.groups, self.scales, strict=True)},
+            "scales": {
+                g: round(float(s), 4) for g, s in zip(self.groups, self.scales, strict=True)
+            },
             "residual_mm": {k: round(v, 1) for k, v in self.residual_mm.items()},
             "rms_residual_mm": round(self.rms_residual_mm, 1),
         }

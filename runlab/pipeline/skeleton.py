@@ -43,9 +43,14 @@ def _hand_parents(first: int, wrist: int) -> tuple[int, ...]:
 SMPLH_JOINTS = BODY_JOINTS + _hand("left") + _hand("right")
 SMPLH_PARENTS = BODY_PARENTS + _hand_parents(22, 20) + _hand_parents(37, 21)
 SMPLX_JOINTS = (
-    BODY_JOINTS + ("jaw", "left_eye_smplhf", "right_eye_smplhf") + _hand("left") + _hand("right")
+    *BODY_JOINTS,
+    "jaw",
+    "left_eye_smplhf",
+    "right_eye_smplhf",
+    *_hand("left"),
+    *_hand("right"),
 )
-SMPLX_PARENTS = BODY_PARENTS + (15, 15, 15) + _hand_parents(25, 20) + _hand_parents(40, 21)
+SMPLX_PARENTS = (*BODY_PARENTS, 15, 15, 15, *_hand_parents(25, 20), *_hand_parents(40, 21))
 
 
 def joint_names(model_type: ModelType) -> tuple[str, ...]:

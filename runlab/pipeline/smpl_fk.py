@@ -24,7 +24,9 @@ def joint_frames(
     """
     n, j = rotations.shape[:2]
     if rest_joints.shape != (j, 3):
-        raise ValueError(f"rest joints {rest_joints.shape} do not match rotations {rotations.shape}")
+        raise ValueError(
+            f"rest joints {rest_joints.shape} do not match rotations {rotations.shape}"
+        )
     with torch.no_grad():
         rot = batch_rodrigues(torch.as_tensor(rotations, dtype=torch.float64).reshape(-1, 3))
         rot = rot.reshape(n, j, 3, 3)

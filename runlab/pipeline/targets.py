@@ -98,7 +98,9 @@ def build_targets(
         k = feet[side]
         _lock_foot(pos[:, k], rot[:, k], contacts[:, s], flat, cfg["blend_frames"],
                    cfg["flat_in_contact"])  # fmt: skip
-        pos[:, k, 2] = np.maximum(pos[:, k, 2], flat)
+        # No target may put a sole point under the floor, whatever the foot's tilt.
+        lowest = np.einsum("tab,pb->tpa", rot[:, k], g1.sole_points[side])[..., 2].min(axis=1)
+        pos[:, k, 2] = np.maximum(pos[:, k, 2], -lowest)
     return IKTargets(
         body_names=tuple(b.robot for b in config.bodies),
         human_names=tuple(names),
