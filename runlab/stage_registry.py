@@ -102,6 +102,29 @@ STAGES: tuple[Stage, ...] = (
         needs=lambda ctx: () if ctx.options.get("source") else ("fixtures",),
         render=_lazy("runlab.pipeline.retarget_stage:render"),
     ),
+    Stage(
+        name="curate",
+        help="classify, filter and mirror the retargeted clips; smooth command labels; histograms",
+        run=_lazy("runlab.pipeline.curate_stage:run"),
+        requires=("retarget",),
+        configs=("curate.toml", "store.toml", "robot/g1.toml"),
+        code=(
+            *(f"runlab/pipeline/{m}.py" for m in (
+                "curate", "curate_stage", "curation_config", "curation_commands", "curation_gait",
+                "curation_reject", "curation_mirror",
+            )),
+            *(f"runlab/datasets/{m}.py" for m in ("commit", "stats", "schema", "histograms")),
+        ),  # fmt: skip
+        options=(
+            JSON,
+            Option("--store", "clip store folder (default: <data>/store)"),
+            Option("--set", "override a curate config value, e.g. --set reject.max_speed_m_s=3.5",
+                   str, None, "append"),
+        ),  # fmt: skip
+        # The retarget summary changes whenever retargeting changed the store.
+        inputs=lambda ctx: [ctx.summary_path("retarget")],
+        render=_lazy("runlab.pipeline.curate_stage:render"),
+    ),
 )
 
 

@@ -34,12 +34,15 @@ def frames_table(clip_id: str, columns: dict[str, np.ndarray], fps: float) -> pa
 
 
 def clips_table(rows: list[dict[str, Any]]) -> pa.Table:
+    """Clip rows -> the clips schema. Quality metrics come from ``row["metrics"]`` (a dict of
+    METRICS.md names) when present, else from ``q_<name>`` keys (rows read back from the store)."""
     full = []
     for row in rows:
         row = dict(row)
-        metrics = row.pop("metrics", {}) or {}
-        for name in QUALITY_METRICS:
-            row[f"q_{name}"] = float(metrics[name]) if name in metrics else None
+        metrics = row.pop("metrics", None)
+        if metrics is not None:
+            for name in QUALITY_METRICS:
+                row[f"q_{name}"] = float(metrics[name]) if name in metrics else None
         if isinstance(row.get("scale_fit"), dict):
             row["scale_fit"] = json.dumps(row["scale_fit"], sort_keys=True)
         full.append({f.name: row.get(f.name) for f in CLIPS_SCHEMA})

@@ -1,10 +1,20 @@
-"""Columns of the clip store's Delta tables (DESIGN.md, "Stores")."""
+"""Columns of the clip store's Delta tables (DESIGN.md, "Stores").
+
+Four tables live under one store folder: ``frames`` (one row per frame), ``clips`` (one row per
+clip), ``stats`` (mergeable per-clip and per-version statistics) and ``tags`` (human names for
+versions). Vectors are List(Float32) because Delta has no fixed-size list type; their widths are
+checked on every commit.
+"""
 
 from __future__ import annotations
+
+import json
 
 import pyarrow as pa
 
 F32_LIST = pa.list_(pa.float32())
+I64_LIST = pa.list_(pa.int64())
+F64_LIST = pa.list_(pa.float64())
 
 FRAME_VECTORS: dict[str, int | None] = {
     "root_pos": 3,
@@ -17,12 +27,31 @@ FRAME_VECTORS: dict[str, int | None] = {
     "body_pos": None,  # key bodies flattened (B*3), order in the table metadata
 }
 
+# Component names of the fixed-width vectors; joint and body names come from the robot.
+VECTOR_COMPONENTS: dict[str, tuple[str, ...]] = {
+    "root_pos": ("x", "y", "z"),
+    "root_quat": ("w", "x", "y", "z"),
+    "command": ("vx", "vy", "wz"),
+    "contact": ("left", "right"),
+    "sole_height": ("left", "right"),
+}
+
 FRAMES_SCHEMA = pa.schema(
     [
         pa.field("clip_id", pa.string(), nullable=False),
         pa.field("frame", pa.int32(), nullable=False),
         pa.field("t", pa.float64(), nullable=False),
         *[pa.field(name, F32_LIST, nullable=False) for name in FRAME_VECTORS],
+    ]
+)
+
+SEGMENT_TYPE = pa.struct(
+    [
+        pa.field("start", pa.int32()),  # first frame
+        pa.field("stop", pa.int32()),  # one past the last frame
+        pa.field("motion_class", pa.string()),
+        pa.field("speed_mean", pa.float64()),
+        pa.field("duty_factor", pa.float64()),
     ]
 )
 
@@ -47,6 +76,16 @@ CLIP_COLUMNS: list[pa.Field] = [
     pa.field("body_model", pa.string()),
     pa.field("scale_fit", pa.string()),  # JSON: scales per group and residuals
     pa.field("joint_names", pa.list_(pa.string())),
+    # Written by curation (null until a clip is curated).
+    pa.field("curate_config_hash", pa.string()),
+    pa.field("command_filter", pa.string()),  # how `command` was made: "raw" or the filter
+    pa.field("segments", pa.list_(SEGMENT_TYPE)),
+    pa.field("speed_mean", pa.float64()),
+    pa.field("speed_max", pa.float64()),
+    pa.field("duty_factor", pa.float64()),
+    pa.field("cadence_spm", pa.float64()),  # steps per minute from the gait cycle
+    # Written by the store on commit: sha256 of the clip's frames (see hashing.py).
+    pa.field("frames_sha256", pa.string()),
 ]
 
 # Quality metrics (METRICS.md) stored as columns q_<name>.
@@ -72,3 +111,63 @@ QUALITY_METRICS: tuple[str, ...] = (
 CLIPS_SCHEMA = pa.schema(
     CLIP_COLUMNS + [pa.field(f"q_{name}", pa.float64()) for name in QUALITY_METRICS]
 )
+
+# Velocity histograms kept per clip and per version. Each list has n_bins + 2 counts:
+# [underflow, bin 0 .. bin n-1, overflow] for the fixed bins of assets/store.toml.
+HISTOGRAMS: tuple[str, ...] = ("vx", "vy", "wz", "speed")
+
+STATS_SCHEMA = pa.schema(
+    [
+        pa.field("scope", pa.string(), nullable=False),  # "clip" | "version"
+        pa.field("clip_id", pa.string()),  # clip rows
+        pa.field("store_version", pa.int64()),  # version rows
+        pa.field("subset", pa.string()),  # version rows: see stats.SUBSETS
+        pa.field("n_clips", pa.int64(), nullable=False),
+        pa.field("n_frames", pa.int64(), nullable=False),
+        pa.field("bins_hash", pa.string(), nullable=False),
+        *[pa.field(f"hist_{name}", I64_LIST, nullable=False) for name in HISTOGRAMS],
+        # Mergeable moments of the feature vector (stats.FEATURES): count, mean, M2.
+        pa.field("feature_count", pa.int64(), nullable=False),
+        pa.field("feature_mean", F64_LIST, nullable=False),
+        pa.field("feature_m2", F64_LIST, nullable=False),
+    ]
+)
+
+TAGS_SCHEMA = pa.schema(
+    [
+        pa.field("name", pa.string(), nullable=False),
+        pa.field("version", pa.int64()),  # null: the tag was deleted
+        pa.field("seq", pa.int64(), nullable=False),  # tags-table version of this event
+        pa.field("created_at", pa.string(), nullable=False),  # ISO 8601, UTC
+        pa.field("note", pa.string()),
+    ]
+)
+
+# Tables and the column that identifies a clip's rows in each (None: rows are never replaced).
+TABLE_KEYS: dict[str, str | None] = {
+    "frames": "clip_id",
+    "stats": "clip_id",
+    "clips": "clip_id",
+    "tags": None,
+}
+
+# Field-metadata key holding the component names of a vector column (joint names, body axes, ...).
+NAMES_KEY = "runlab.names"
+
+
+def field_names(schema: pa.Schema, column: str) -> list[str] | None:
+    meta = schema.field(column).metadata or {}
+    raw = meta.get(NAMES_KEY.encode()) or meta.get(NAMES_KEY)
+    return json.loads(raw) if raw else None
+
+
+def named_frames_schema(joint_names: list[str], body_names: list[str]) -> pa.Schema:
+    """FRAMES_SCHEMA with the component names of every vector in its field metadata."""
+    names = {**VECTOR_COMPONENTS, "joint_pos": joint_names, "joint_vel": joint_names,
+             "body_pos": [f"{b}.{a}" for b in body_names for a in "xyz"]}  # fmt: skip
+    fields = []
+    for f in FRAMES_SCHEMA:
+        if f.name in names:
+            f = f.with_metadata({NAMES_KEY: json.dumps(list(names[f.name]))})
+        fields.append(f)
+    return pa.schema(fields)

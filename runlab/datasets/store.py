@@ -1,40 +1,54 @@
-"""The versioned clip store: Delta Lake tables ``frames`` and ``clips`` under one folder.
+"""The versioned clip store: Delta Lake tables ``frames``, ``stats``, ``clips`` (+ ``tags``).
 
-A store version is a version of the ``clips`` table. Each pipeline run writes ``frames`` first and
-then ``clips``, one Delta commit each; the clips commit records which frames version belongs to it,
-so a run interrupted between the two leaves the previous store version intact and readable.
+A store version is a version of the ``clips`` table. One store commit writes ``frames``, then
+``stats``, then ``clips`` (one Delta commit each, under the store's writer lock); the clips commit
+records which frames and stats versions belong to it, so a writer killed between the three leaves
+the previous store version intact and readable, and the next commit undoes the debris.
+Old versions are never rewritten: reading version N gives the same bytes forever.
 """
 
 from __future__ import annotations
 
-import json
 import subprocess
+from collections.abc import Iterable
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import pyarrow as pa
 import pyarrow.compute as pc
-from deltalake import CommitProperties, DeltaTable, write_deltalake
+import pyarrow.dataset as ds
+from deltalake import DeltaTable
 
-import runlab
-from runlab.datasets.schema import CLIPS_SCHEMA, FRAMES_SCHEMA
+from runlab.datasets import delta_log, integrity, tags
+from runlab.datasets.errors import DataContractError, IntegrityError, StoreError
+from runlab.datasets.lock import StoreLock
+from runlab.datasets.schema import CLIPS_SCHEMA, FRAMES_SCHEMA, STATS_SCHEMA
+from runlab.datasets.store_config import StoreConfig, load_store_config
 from runlab.paths import REPO_ROOT
 
+__all__ = ["ClipStore", "DataContractError", "IntegrityError", "StoreError", "StoreVersion"]
 
-class StoreError(RuntimeError):
-    """The store is missing, inconsistent, or asked for a version it does not have."""
+EMPTY = {"frames": FRAMES_SCHEMA, "stats": STATS_SCHEMA, "clips": CLIPS_SCHEMA}
+
+
+def _git(*args: str) -> str | None:
+    try:
+        out = subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True,
+                             text=True, timeout=5, check=True)  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip()
 
 
 def git_commit() -> str | None:
-    try:
-        out = subprocess.run(
-            ["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=True,
-        )  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None
+    return _git("rev-parse", "HEAD") or None
+
+
+def git_dirty() -> bool | None:
+    status = _git("status", "--porcelain", "--untracked-files=no")
+    return None if status is None else bool(status)
 
 
 @dataclass(frozen=True)
@@ -42,117 +56,199 @@ class StoreVersion:
     version: int
     frames_version: int
     metadata: dict[str, Any]
+    stats_version: int = -1
+    timestamp_ms: int = 0
+
+    @property
+    def created_at(self) -> str:
+        return datetime.fromtimestamp(self.timestamp_ms / 1000, UTC).isoformat(timespec="seconds")
 
 
 class ClipStore:
-    def __init__(self, root: str | Path):
+    """A clip store folder. Reads never lock; writes take the store's writer lock."""
+
+    def __init__(self, root: str | Path, config: StoreConfig | None = None,
+                 verify: bool | None = None):  # fmt: skip
         self.root = Path(root)
+        self.config = config or load_store_config()
+        self.verify_on_read = self.config.verify_on_read if verify is None else verify
+        self._recorded: dict[str, tuple[int | None, dict[str, str]]] = {}
+
+    # --- locations -------------------------------------------------------------------------------
+
+    def uri(self, table: str) -> str:
+        return str(self.root / table)
 
     @property
     def frames_uri(self) -> str:
-        return str(self.root / "frames")
+        return self.uri("frames")
 
     @property
     def clips_uri(self) -> str:
-        return str(self.root / "clips")
+        return self.uri("clips")
+
+    @property
+    def stats_uri(self) -> str:
+        return self.uri("stats")
+
+    @property
+    def tags_uri(self) -> str:
+        return self.uri("tags")
+
+    def lock(self) -> StoreLock:
+        return StoreLock(self.root, self.config.retry.lock_timeout_s)
+
+    # --- versions --------------------------------------------------------------------------------
 
     def exists(self) -> bool:
-        return DeltaTable.is_deltatable(self.clips_uri)
+        return delta_log.is_table(self.clips_uri)
 
     def latest_version(self) -> int | None:
-        return DeltaTable(self.clips_uri).version() if self.exists() else None
+        return delta_log.latest_version(self.clips_uri) if self.exists() else None
 
-    def version_info(self, version: int | None = None) -> StoreVersion:
-        if not self.exists():
-            raise StoreError(f"no clip store at {self.root}")
-        table = DeltaTable(self.clips_uri)
-        latest = table.version()
-        v = latest if version is None else int(version)
-        if not 0 <= v <= latest:
-            raise StoreError(f"{self.root}: no version {v} (latest is {latest})")
-        for entry in table.history():
-            if entry.get("version") == v:
-                meta = {k: entry[k] for k in entry if k.startswith("runlab.")}
-                frames_v = int(meta.get("runlab.frames_version", -1))
-                parsed = {k[len("runlab.") :]: _parse(val) for k, val in meta.items()}
-                return StoreVersion(v, frames_v, parsed)
-        raise StoreError(f"{self.root}: version {v} has no commit entry")
+    def _require(self) -> int:
+        latest = self.latest_version()
+        if latest is None:
+            raise StoreError(
+                f"no clip store at {self.root} (run `python workflow.py retarget` to make one)"
+            )
+        return latest
 
-    def clips(self, version: int | None = None) -> pa.Table:
+    def resolve(self, version: int | str | None = None) -> int:
+        """A version number from a number (negative counts back from the latest: -1 is the
+        latest), ``"latest"``, ``None`` (latest) or a tag name."""
+        latest = self._require()
+        if version is None or version == "latest":
+            return latest
+        text = str(version).strip()
+        if text.lstrip("-").isdigit():
+            v = int(text)
+            v = latest + 1 + v if v < 0 else v
+            if not 0 <= v <= latest:
+                raise StoreError(f"{self.root}: no version {text} (latest is {latest})")
+            return v
+        named = self.tags()
+        if text in named:
+            return named[text]
+        known = ", ".join(sorted(named)) or "none"
+        raise StoreError(f"{self.root}: no version or tag {text!r} (tags: {known})")
+
+    def version_info(self, version: int | str | None = None) -> StoreVersion:
+        v = self.resolve(version)
+        info = delta_log.commit_info(self.clips_uri, v)
+        meta = delta_log.runlab_metadata(info)
+        return StoreVersion(
+            version=v,
+            frames_version=int(meta.get("frames_version", -1)),
+            metadata=meta,
+            stats_version=int(meta.get("stats_version", -1)),
+            timestamp_ms=int(info.get("timestamp", 0)),
+        )
+
+    def versions(self) -> list[StoreVersion]:
+        latest = self.latest_version()
+        return [] if latest is None else [self.version_info(v) for v in range(latest + 1)]
+
+    # --- reads -----------------------------------------------------------------------------------
+
+    def _table_version(self, table: str, info: StoreVersion) -> int:
+        return {"clips": info.version, "frames": info.frames_version,
+                "stats": info.stats_version}[table]  # fmt: skip
+
+    def recorded_hashes(self, table: str) -> dict[str, str]:
+        uri = self.uri(table)
+        latest = delta_log.latest_version(uri)
+        cached = self._recorded.get(table)
+        if cached is None or cached[0] != latest:
+            cached = (latest, delta_log.recorded_hashes(uri))
+            self._recorded[table] = cached
+        return cached[1]
+
+    def dataset(self, table: str, version: int | str | None = None) -> ds.Dataset | None:
+        """The pyarrow dataset of one table as of a store version (None if it has no data yet),
+        its files checked against their recorded sha256 when ``verify_on_read``."""
+        info = self.version_info(version)
+        tv = self._table_version(table, info)
+        if tv < 0:
+            return None
+        uri = self.uri(table)
+        if self.verify_on_read:
+            checks = integrity.check_table(table, uri, tv, self.recorded_hashes(table))
+            integrity.raise_on_failure(checks, f"{self.root} version {info.version}, table {table}")
+        return DeltaTable(uri, version=tv).to_pyarrow_dataset()
+
+    def _read(self, table: str, version: int | str | None, columns: list[str] | None,
+              clip_ids: Iterable[str] | None) -> pa.Table:  # fmt: skip
+        data = self.dataset(table, version)
+        if data is None:
+            empty = EMPTY[table].empty_table()
+            return empty.select(columns) if columns else empty
+        filt = None
+        if clip_ids is not None:
+            filt = pc.field("clip_id").isin(pa.array(sorted(set(clip_ids)), pa.string()))
+        return data.to_table(columns=columns, filter=filt)
+
+    def clips(self, version: int | str | None = None, columns: list[str] | None = None,
+              clip_ids: Iterable[str] | None = None) -> pa.Table:  # fmt: skip
         if not self.exists():
             return CLIPS_SCHEMA.empty_table()
-        table = DeltaTable(self.clips_uri)
-        if version is not None:
-            table.load_as_version(int(version))
-        return table.to_pyarrow_dataset().to_table()
+        return self._read("clips", version, columns, clip_ids)
 
-    def frames(self, version: int | None = None, columns: list[str] | None = None) -> pa.Table:
-        info = self.version_info(version)
-        if info.frames_version < 0:
-            return FRAMES_SCHEMA.empty_table()
-        table = DeltaTable(self.frames_uri)
-        table.load_as_version(info.frames_version)
-        return table.to_pyarrow_dataset().to_table(columns=columns)
+    def frames(self, version: int | str | None = None, columns: list[str] | None = None,
+               clip_ids: Iterable[str] | None = None) -> pa.Table:  # fmt: skip
+        return self._read("frames", version, columns, clip_ids)
+
+    def stats(self, version: int | str | None = None) -> pa.Table:
+        return self._read("stats", version, None, None)
+
+    def frames_schema(self) -> pa.Schema:
+        """The frames table's schema, with joint and body names in its field metadata."""
+        if not delta_log.is_table(self.frames_uri):
+            raise StoreError(f"{self.root}: no frames table yet")
+        return pa.schema(DeltaTable(self.frames_uri).schema().to_arrow())
+
+    # --- writes ----------------------------------------------------------------------------------
 
     def commit(
         self,
-        new_frames: pa.Table,
+        new_frames: pa.Table | Iterable[pa.Table],
         new_clips: pa.Table,
-        replaced_clip_ids: list[str],
+        replaced_clip_ids: Iterable[str],
         metadata: dict[str, Any],
     ) -> int:
-        """Replace the rows of ``replaced_clip_ids`` and add the new ones: one commit per table.
+        """Replace the rows of ``replaced_clip_ids`` (and of every clip in ``new_clips``) and add
+        the new ones, as one store version. ``new_frames`` is a table or an iterable of tables
+        (each holding whole clips) so that large commits stream. Returns the new version."""
+        from runlab.datasets.commit import commit_version
 
-        Returns the new store version.
-        """
-        self.root.mkdir(parents=True, exist_ok=True)
-        # Delta's replace-where requires every new row to match the predicate, so it names the
-        # new clip ids as well as the replaced ones.
-        ids = set(replaced_clip_ids) | set(new_clips["clip_id"].to_pylist())
-        predicate = _in_predicate(sorted(ids))
-        frames_version = self._write(self.frames_uri, new_frames, predicate, metadata)
-        meta = {
-            **metadata,
-            "frames_version": frames_version,
-            "runlab_version": runlab.__version__,
-            "git_commit": git_commit(),
-        }
-        self._write(self.clips_uri, new_clips, predicate, meta)
-        return DeltaTable(self.clips_uri).version()
+        return commit_version(self, new_frames, new_clips, replaced_clip_ids, metadata)
 
-    @staticmethod
-    def _write(uri: str, data: pa.Table, predicate: str | None, metadata: dict[str, Any]) -> int:
-        props = CommitProperties(
-            custom_metadata={f"runlab.{k}": _dump(v) for k, v in metadata.items()}
-        )
-        if not DeltaTable.is_deltatable(uri):
-            write_deltalake(uri, data, mode="error", commit_properties=props)
-        elif predicate:
-            write_deltalake(uri, data, mode="overwrite", predicate=predicate,
-                            commit_properties=props)  # fmt: skip
-        else:
-            write_deltalake(uri, data, mode="append", commit_properties=props)
-        return DeltaTable(uri).version()
+    # --- tags ------------------------------------------------------------------------------------
 
+    def tags(self) -> dict[str, int]:
+        return tags.current(self.tags_uri)
 
-def _in_predicate(clip_ids: list[str]) -> str | None:
-    if not clip_ids:
-        return None
-    quoted = ", ".join("'" + c.replace("'", "''") + "'" for c in sorted(set(clip_ids)))
-    return f"clip_id IN ({quoted})"
+    def tag_history(self) -> list[tags.TagEvent]:
+        return tags.history(self.tags_uri)
 
+    def tag(self, version: int | str, name: str, *, force: bool = False,
+            note: str | None = None) -> tags.TagEvent:  # fmt: skip
+        """Name a version. An existing tag moves only with ``force`` (the move is recorded)."""
+        tags.check_name(name)
+        with self.lock():
+            v = self.resolve(version)
+            current = self.tags().get(name)
+            if current is not None and current != v and not force:
+                raise StoreError(f"tag {name!r} already names version {current}; use force to move it")
+            if current == v:
+                return next(e for e in reversed(self.tag_history()) if e.name == name)
+            return tags.write_event(self.tags_uri, name, v, note, self.config)
 
-def _dump(value: Any) -> str:
-    return value if isinstance(value, str) else json.dumps(value, sort_keys=True, default=str)
-
-
-def _parse(value: Any) -> Any:
-    if not isinstance(value, str):
-        return value
-    try:
-        return json.loads(value)
-    except json.JSONDecodeError:
-        return value
+    def untag(self, name: str) -> tags.TagEvent:
+        with self.lock():
+            if name not in self.tags():
+                raise StoreError(f"no tag {name!r}")
+            return tags.write_event(self.tags_uri, name, None, "deleted", self.config)
 
 
 def clip_ids_with(table: pa.Table, column: str, value: Any) -> list[str]:

@@ -82,8 +82,11 @@ def _lower_envelope(x: np.ndarray, half: int) -> np.ndarray:
     return convolve1d(eroded, _window(half), mode="nearest")
 
 
-def _minjerk(u: np.ndarray) -> np.ndarray:
-    return u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+def _progress(u: np.ndarray, arrival: float) -> np.ndarray:
+    """Swing-foot progress 0 -> 1: starts at rest, arrives with slope ``arrival`` (cubic
+    Hermite). Quicker off the ground than a min-jerk profile, so the foot does not lag behind
+    the body, and it lands still moving forward a little, so it does not wait ahead of it."""
+    return u * u * (3.0 - 2.0 * u) + arrival * u * u * (u - 1.0)
 
 
 def _arc(u: np.ndarray, skew: float) -> np.ndarray:
@@ -352,7 +355,7 @@ class _Hold:
     leg_yaw: float
 
 
-def plan_foot(ctx: _Ctx, leg: Leg) -> FootPlan:
+def _plan_foot(ctx: _Ctx, leg: Leg) -> FootPlan:
     """Footholds placed from the pelvis path at each stance's anchor time; swing arcs between."""
     tl, n, fc = ctx.tl, ctx.tl.t.size, ctx.cfg["foot"]
     stance = tl.stance(leg.side)
@@ -393,8 +396,8 @@ def _hold_edges(ctx: _Ctx, plan: FootPlan, first: _Hold, last: _Hold) -> None:
 
 
 def _swing(ctx: _Ctx, leg: Leg, plan: FootPlan, a: _Hold, b: _Hold) -> None:
-    """Toe from one foothold to the next: min-jerk in the plane, an arc in height, the foot
-    pitch unrolling from toe-off through a little toe-up to flat at touchdown."""
+    """Toe from one foothold to the next: a smooth forward progress in the plane, an arc in
+    height, and the foot pitch unrolling from toe-off through a little toe-up to flat."""
     k = np.arange(a.stop, b.start)
     if k.size == 0:
         return
@@ -405,16 +408,14 @@ def _swing(ctx: _Ctx, leg: Leg, plan: FootPlan, a: _Hold, b: _Hold) -> None:
     height = max(
         ctx.table("swing_height")[mid] * ctx.style.swing_height, float(fc["min_clearance"])
     )
-    s = _minjerk(u)
+    s = _progress(u, float(ctx.table("swing_arrival")[mid]))
     plan.toe[k, :2] = a.toe_xy + (b.toe_xy - a.toe_xy) * s[:, None]
     plan.toe[k, 2] = ctx.body.toe_height + height * _arc(u, float(ctx.table("swing_skew")[mid]))
     plan.yaw[k] = a.yaw + (b.yaw - a.yaw) * s
     plan.leg_yaw[k] = a.leg_yaw + (b.leg_yaw - a.leg_yaw) * s
-    p0 = plan.pitch[a.stop - 1]
-    slope = (p0 - plan.pitch[max(a.stop - 2, a.start)]) * span
-    h00, h10 = (1 - u) ** 2 * (1 + 2 * u), u * (1 - u) ** 2
+    h00 = (1 - u) ** 2 * (1 + 2 * u)
     toe_up = np.deg2rad(fc["dorsiflexion"]) * 6.75 * u * u * (1 - u) * ctx.tl.activity[k]
-    plan.pitch[k] = p0 * h00 + slope * h10 - toe_up
+    plan.pitch[k] = plan.pitch[a.stop - 1] * h00 - toe_up
     # Keep the heel above the ground while the toe is low and the foot toe-up.
     to_ankle = ctx.body.offset(leg.ankle, leg.foot)
     ankle_z = plan.toe[k, 2] + _apply(foot_orientation(plan.yaw[k], plan.pitch[k]), to_ankle)[:, 2]
@@ -622,7 +623,7 @@ def synthesize(rest: np.ndarray, schedule: Schedule, fps: float, duration: float
     tl = build_timeline(t, schedule.sample(np.clip(t, 0.0, duration)), tables, cfg, style)
     ctx = _Ctx(tl, tables, Body(rest, float(cfg["foot"]["toe_height"])), cfg, style, fps, n_pre)
     root = _root(ctx)
-    feet = [plan_foot(ctx, leg) for leg in LEGS]
+    feet = [_plan_foot(ctx, leg) for leg in LEGS]
     foot_rot = [f.rotation() for f in feet]
     ankles = [
         f.toe + _apply(r, ctx.body.offset(leg.ankle, leg.foot))

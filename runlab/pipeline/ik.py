@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from runlab.pipeline.ik_limits import FloorLimit, StepCollisionAvoidanceLimit
 from runlab.pipeline.retarget_config import RetargetConfig
 from runlab.pipeline.targets import IKTargets
 from runlab.robot import G1, resolve_model_path
@@ -62,15 +63,23 @@ class ClipIK:
         self.limits = [
             mink.ConfigurationLimit(self.model),
             mink.VelocityLimit(self.model, vel),
-            mink.CollisionAvoidanceLimit(
+            StepCollisionAvoidanceLimit(
                 self.model,
                 pairs,
                 gain=coll["gain"],
                 minimum_distance_from_collisions=coll["minimum_distance"],
                 collision_detection_distance=coll["detection_distance"],
             ),
+            FloorLimit(
+                self.model,
+                {g1.key_bodies[f"{side}_ankle"]: g1.sole_points[side] for side in ("left", "right")},
+            ),
         ]
         self.feet = {side: i for i, b in enumerate(config.bodies) if (side := b.foot)}
+
+    def _too_close(self) -> bool:
+        bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
+        return bool(bound is not None and np.any(bound <= 0.0))
 
     def _initial_qpos(self, targets: IKTargets) -> np.ndarray:
         q = self.g1.default_qpos(self.config.section("ik")["posture_pose"])
@@ -90,6 +99,7 @@ class ClipIK:
         tasks = [*self.tasks, self.posture]
         self.configuration.update(self._initial_qpos(targets))
         qpos = np.empty((n, self.model.nq))
+        velocity = np.zeros(self.model.nv)
         iterations = np.zeros(n, dtype=np.int32)
         converged = np.zeros(n, dtype=bool)
         iter_time = 0.0
@@ -102,6 +112,13 @@ class ClipIK:
                 self.tasks[self.feet[side]].set_position_cost(
                     self.base_costs[self.feet[side]] * boost
                 )
+            if t > 0 and cfg.get("extrapolate_warm_start", True):
+                # Warm start: the previous solution moved on by the previous frame's velocity.
+                q_guess = self.configuration.integrate(velocity, dt)
+                q_guess[7:] = np.clip(q_guess[7:], self.g1.lower, self.g1.upper)
+                self.configuration.update(q_guess)
+                if self._too_close():  # never start a frame inside the collision margin
+                    self.configuration.update(qpos[t - 1])
             budget = cfg["max_iterations"] * (5 if t == 0 else 1)
             for it in range(budget):
                 tic = time.perf_counter()
@@ -117,7 +134,15 @@ class ClipIK:
                     converged[t] = True
                     break
             qpos[t] = self.configuration.q
+            if t > 0:
+                velocity = _tangent_velocity(self.model, qpos[t - 1], qpos[t], dt)
         solve = time.perf_counter() - start
         if not np.all(np.isfinite(qpos)):
             raise IKDivergedError("non-finite joint angles")
         return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1))
+
+
+def _tangent_velocity(model: mujoco.MjModel, q0: np.ndarray, q1: np.ndarray, dt: float):
+    v = np.empty(model.nv)
+    mujoco.mj_differentiatePos(model, v, dt, q0, q1)
+    return v

@@ -26,6 +26,8 @@ class MotionKinematics:
     sole_height: np.ndarray  # (T, 2) lowest sole point per foot (left, right)
     foot_pos: np.ndarray  # (T, 2, 3) foot body positions
     foot_vel: np.ndarray  # (T, 2, 3) foot body velocities
+    sole_vel: np.ndarray  # (T, 2, 3) velocity of each foot's lowest sole point (the contact point)
+    sole_points: np.ndarray  # (T, 2, P, 3) world positions of the sole points
     joint_vel: np.ndarray  # (T, 29)
     base_vel_heading: np.ndarray  # (T, 2) vx, vy of the pelvis in the heading (yaw-only) frame
     yaw_rate: np.ndarray  # (T,)
@@ -67,6 +69,7 @@ def compute_kinematics(qpos: np.ndarray, fps: float, g1: G1) -> MotionKinematics
     body_rot = np.empty((n, len(roles), 3, 3))
     foot_pos = np.empty((n, 2, 3))
     sole_height = np.empty((n, 2))
+    sole_world = np.empty((n, 2, len(soles[0]), 3))
     com = np.empty((n, 3))
     for t in range(n):
         pin.forwardKinematics(model, data, q_pin[t])
@@ -78,9 +81,8 @@ def compute_kinematics(qpos: np.ndarray, fps: float, g1: G1) -> MotionKinematics
         for s, fid in enumerate(foot_ids):
             placement = data.oMf[fid]
             foot_pos[t, s] = placement.translation
-            sole_height[t, s] = (soles[s] @ placement.rotation.T + placement.translation)[
-                :, 2
-            ].min()
+            sole_world[t, s] = soles[s] @ placement.rotation.T + placement.translation
+            sole_height[t, s] = sole_world[t, s, :, 2].min()
         com[t] = pin.centerOfMass(model, data, q_pin[t], False)
     heading = np.unwrap(yaw_from_quat(qpos[:, 3:7]))
     vel_world = time_derivative(qpos[:, :2], fps)
@@ -95,9 +97,21 @@ def compute_kinematics(qpos: np.ndarray, fps: float, g1: G1) -> MotionKinematics
         sole_height=sole_height,
         foot_pos=foot_pos,
         foot_vel=time_derivative(foot_pos, fps),
+        sole_vel=_lowest_point_velocity(sole_world, fps),
+        sole_points=sole_world,
         joint_vel=time_derivative(qpos[:, 7:], fps),
         base_vel_heading=base_vel_heading,
         yaw_rate=time_derivative(heading, fps),
         heading=heading,
         com=com,
     )
+
+
+def _lowest_point_velocity(points: np.ndarray, fps: float) -> np.ndarray:
+    """Velocity of the sole point that is lowest at each frame, as a material point of the foot.
+
+    A rolling foot moves its body origin but not its contact point: slip is measured here.
+    """
+    vel = time_derivative(points, fps)  # (T, 2, P, 3)
+    lowest = np.argmin(points[..., 2], axis=-1)  # (T, 2)
+    return np.take_along_axis(vel, lowest[..., None, None], axis=2)[:, :, 0]

@@ -66,10 +66,25 @@ def keypoint_errors(
     }
 
 
+def contact_slip_speed(kin: MotionKinematics, contact: np.ndarray) -> np.ndarray:
+    """Horizontal speed of each foot's contact point over intervals spent wholly in contact.
+
+    The contact point is the sole point lowest at the interval's start, followed as a material
+    point of the foot, so a foot rolling heel to toe is not skating; an interval only counts when
+    the foot is in contact at both ends, so the approach to touchdown is not counted as slip.
+    """
+    pts = kin.sole_points  # (T, 2, P, 3)
+    lowest = np.argmin(pts[:-1, ..., 2], axis=-1)  # (T-1, 2)
+    idx = lowest[..., None, None]
+    step = np.take_along_axis(pts[1:], idx, 2)[:, :, 0] - np.take_along_axis(pts[:-1], idx, 2)[:, :, 0]
+    speed = np.linalg.norm(step[..., :2], axis=-1) * kin.fps
+    both = contact[1:] & contact[:-1]
+    return speed[both]
+
+
 def foot_metrics(kin: MotionKinematics, human_contact: np.ndarray) -> dict[str, float]:
     contact = (kin.sole_height < CONTACT_SOLE_HEIGHT) & human_contact
-    speed = np.linalg.norm(kin.foot_vel[..., :2], axis=-1)
-    in_contact = speed[contact]
+    in_contact = contact_slip_speed(kin, contact)
     lowest = kin.sole_height.min(axis=1)
     src = human_contact.any(axis=1)
     lowest_in_contact = np.where(human_contact, kin.sole_height, np.inf).min(axis=1)[src]

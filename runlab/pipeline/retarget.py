@@ -54,7 +54,9 @@ def retarget_human(
     result = ik.solve(targets, fps)
     tic = time.perf_counter()
     sm = config.section("smoothing")
-    qpos = smooth_qpos(result.qpos, fps, sm["cutoff_hz"], sm["order"], g1.lower, g1.upper)
+    qpos = result.qpos
+    if sm.get("joints_cutoff_hz", 0.0) > 0:
+        qpos = smooth_qpos(qpos, fps, sm["joints_cutoff_hz"], sm["order"], g1.lower, g1.upper)
     compute_seconds = result.solve_seconds + time.perf_counter() - tic
     kin = compute_kinematics(qpos, fps, g1)
     metrics = quality_metrics(qpos, kin, g1, targets.contacts, targets.body_names, targets.position)

@@ -25,10 +25,16 @@ def smooth_qpos(
     out[:, :3] = lowpass(qpos[:, :3], fps, cutoff_hz, order)
     out[:, 7:] = np.clip(lowpass(qpos[:, 7:], fps, cutoff_hz, order), lower, upper)
     # Sign-continuous quaternion components are smooth for smooth motion; filter and renormalise.
-    quat = qpos[:, 3:7].copy()
-    flips = np.cumsum(np.sum(quat[1:] * quat[:-1], axis=1) < 0) % 2
-    quat[1:][flips == 1] *= -1
-    quat = lowpass(quat, fps, cutoff_hz, order)
+    quat = lowpass(continuous_quat(qpos[:, 3:7]), fps, cutoff_hz, order)
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     out[:, 3:7] = quat
+    return out
+
+
+def continuous_quat(quat: np.ndarray) -> np.ndarray:
+    """Flip signs along axis 0 so consecutive quaternions (..., 4) lie in the same hemisphere."""
+    out = np.array(quat, dtype=np.float64, copy=True)
+    dots = np.sum(out[1:] * out[:-1], axis=-1)
+    flips = np.cumsum(dots < 0, axis=0) % 2
+    out[1:][flips == 1] *= -1
     return out

@@ -27,15 +27,6 @@ class IKTargets:
     foot_flat_height: float  # foot body height above the ground when its sole is level
 
 
-def _yaw_only(r: np.ndarray) -> np.ndarray:
-    yaw = np.arctan2(r[..., 1, 0], r[..., 0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros(r.shape)
-    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1] = c, -s, s, c
-    out[..., 2, 2] = 1.0
-    return out
-
-
 def human_contacts(human: HumanSkeletonMotion, config: RetargetConfig) -> np.ndarray:
     cfg = config.section("contacts")
     out = np.zeros((human.n_frames, 2), dtype=bool)
@@ -77,10 +68,28 @@ def scaled_targets(
     return pos, rot
 
 
+def smooth_targets(
+    pos: np.ndarray, rot: np.ndarray, fps: float, cutoff_hz: float, order: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-phase low-pass of target positions and orientations (sign-continuous quaternions)."""
+    from scipy.spatial.transform import Rotation
+
+    from runlab.pipeline.smoothing import continuous_quat, lowpass
+
+    n, k = pos.shape[:2]
+    pos = lowpass(pos.reshape(n, -1), fps, cutoff_hz, order).reshape(n, k, 3)
+    quat = Rotation.from_matrix(rot.reshape(-1, 3, 3)).as_quat().reshape(n, k, 4)
+    quat = lowpass(continuous_quat(quat).reshape(n, -1), fps, cutoff_hz, order).reshape(n, k, 4)
+    quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+    return pos, Rotation.from_quat(quat.reshape(-1, 4)).as_matrix().reshape(n, k, 3, 3)
+
+
 def build_targets(
     human: HumanSkeletonMotion, fit: ScaleFit, config: RetargetConfig, g1: G1
 ) -> IKTargets:
     pos, rot = scaled_targets(human, fit, config)
+    sm = config.section("smoothing")
+    pos, rot = smooth_targets(pos, rot, human.fps, sm["cutoff_hz"], sm["order"])
     contacts = human_contacts(human, config)
     names = [b.human for b in config.bodies]
     feet = {side: names.index(entry.human) for side, entry in config.feet.items()}
@@ -92,12 +101,14 @@ def build_targets(
         heights = np.minimum(pos[:, feet["left"], 2], pos[:, feet["right"], 2])
     ground = float(np.median(heights) - flat)
     pos[..., 2] -= ground
+    legs = {side: [names.index(f"{side}_ankle"), names.index(f"{side}_knee")]
+            for side in ("left", "right")}  # fmt: skip
+    separate_feet(pos, rot[:, 0], legs, config.section("foot_lock")["min_foot_separation"])
     scaled = pos.copy()
-    cfg = config.section("foot_lock")
     for s, side in enumerate(("left", "right")):
         k = feet[side]
-        _lock_foot(pos[:, k], rot[:, k], contacts[:, s], flat, cfg["blend_frames"],
-                   cfg["flat_in_contact"])  # fmt: skip
+        _lock_foot(pos[:, k], rot[:, k], contacts[:, s], g1.sole_points[side],
+                   config.section("foot_lock")["blend_frames"])  # fmt: skip
         # No target may put a sole point under the floor, whatever the foot's tilt.
         lowest = np.einsum("tab,pb->tpa", rot[:, k], g1.sole_points[side])[..., 2].min(axis=1)
         pos[:, k, 2] = np.maximum(pos[:, k, 2], -lowest)
@@ -113,20 +124,60 @@ def build_targets(
     )
 
 
-def _lock_foot(
-    pos: np.ndarray, rot: np.ndarray, contact: np.ndarray, flat: float, blend: int, level: bool
+def separate_feet(
+    pos: np.ndarray, pelvis_rot: np.ndarray, legs: dict[str, list[int]], min_separation: float
 ) -> None:
-    """Hold the foot at its touchdown point (on the ground) through each contact, in place."""
+    """Keep the feet at least ``min_separation`` apart sideways (in the heading frame), in place.
+
+    A person can stand with the feet together; the G1's feet would collide, so the IK would
+    fight the foot locks. Each leg's targets (ankle, knee) move apart by half the shortfall.
+    """
+    forward = pelvis_rot[:, :, 0].copy()
+    forward[:, 2] = 0.0
+    forward /= np.maximum(np.linalg.norm(forward, axis=1, keepdims=True), 1e-9)
+    lateral = np.column_stack([-forward[:, 1], forward[:, 0], np.zeros(len(forward))])
+    left, right = legs["left"][0], legs["right"][0]
+    gap = np.einsum("ta,ta->t", pos[:, left] - pos[:, right], lateral)
+    push = np.maximum(min_separation - gap, 0.0)[:, None] / 2 * lateral
+    for k in legs["left"]:
+        pos[:, k] += push
+    for k in legs["right"]:
+        pos[:, k] -= push
+
+
+def _lock_foot(
+    pos: np.ndarray,
+    rot: np.ndarray,
+    contact: np.ndarray,
+    sole: np.ndarray,
+    blend: int,
+) -> None:
+    """Pin the foot's lowest sole point to the floor where it touched down, in place.
+
+    The foot keeps the human's orientation, so it rolls heel -> flat -> toe as the human foot does;
+    at each frame the lowest sole point (for that orientation) is held still on the ground, and
+    when the lowest point changes the new one takes over from where it is. No point slides.
+    """
     n = pos.shape[0]
-    free_pos, free_rot = pos.copy(), rot.copy()
+    free = pos.copy()
+    local = np.einsum("tab,pb->tpa", rot, sole)  # sole points relative to the foot body, world axes
     for start, stop in runs(contact):
-        locked = np.array([free_pos[start, 0], free_pos[start, 1], flat])
-        pos[start:stop] = locked
-        if level:
-            rot[start:stop] = _yaw_only(free_rot[start])
+        pivot = int(np.argmin(local[start, :, 2]))
+        anchor = free[start] + local[start, pivot]
+        anchor[2] = 0.0
+        for t in range(start, stop):
+            lowest = int(np.argmin(local[t, :, 2]))
+            if lowest != pivot:
+                anchor = pos[t - 1] + local[t - 1, lowest]
+                anchor[2] = 0.0
+                pivot = lowest
+            pos[t] = anchor - local[t, pivot]
         # Blend in and out so the target has no step at touchdown and lift-off.
+        into = pos[start] - free[start]
+        out_of = pos[stop - 1] - free[stop - 1]
         for i in range(1, blend + 1):
-            w = i / (blend + 1)  # weight of the free target
-            for t in (start - i, stop - 1 + i):
-                if 0 <= t < n and not contact[t]:
-                    pos[t] = w * free_pos[t] + (1 - w) * locked
+            w = 1.0 - i / (blend + 1)  # weight of the lock's offset
+            if start - i >= 0 and not contact[start - i]:
+                pos[start - i] = free[start - i] + w * into
+            if stop - 1 + i < n and not contact[stop - 1 + i]:
+                pos[stop - 1 + i] = free[stop - 1 + i] + w * out_of

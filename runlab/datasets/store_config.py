@@ -1,0 +1,106 @@
+"""The store's settings from ``assets/store.toml``: bins, file layout, integrity, retries, splits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+from runlab.config import ConfigError, config_hash, load_toml
+from runlab.datasets.histograms import BinSpec
+from runlab.datasets.schema import HISTOGRAMS
+
+STORE_CONFIG = "store.toml"
+
+
+@dataclass(frozen=True)
+class WriteSettings:
+    max_rows_per_file: int
+    row_group_size: int
+    compression: str
+    fsync: bool
+
+
+@dataclass(frozen=True)
+class RetryPolicy:
+    lock_timeout_s: float
+    commit_attempts: int
+    backoff_base_s: float
+    backoff_max_s: float
+
+
+@dataclass(frozen=True)
+class SplitSettings:
+    salt: str
+    train: float
+    val: float
+    test: float
+
+
+@dataclass(frozen=True)
+class SamplerSettings:
+    feature: str
+    alpha: float
+    max_weight_ratio: float
+
+
+@dataclass(frozen=True)
+class StoreConfig:
+    bins: dict[str, BinSpec]
+    write: WriteSettings
+    verify_on_read: bool
+    retry: RetryPolicy
+    log_retention: str
+    deleted_file_retention: str
+    split: SplitSettings
+    sampler: SamplerSettings
+    raw: dict[str, Any]
+
+    @property
+    def bins_hash(self) -> str:
+        return config_hash({k: v.as_dict() for k, v in sorted(self.bins.items())})
+
+
+def _section(raw: dict[str, Any], name: str) -> dict[str, Any]:
+    if name not in raw or not isinstance(raw[name], dict):
+        raise ConfigError(f"assets/{STORE_CONFIG}: missing section [{name}]")
+    return raw[name]
+
+
+def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
+    hist = _section(raw, "histogram")
+    missing = [h for h in HISTOGRAMS if h not in hist]
+    if missing:
+        raise ConfigError(f"assets/{STORE_CONFIG}: [histogram] lacks {missing}")
+    bins = {name: BinSpec(float(h["lo"]), float(h["hi"]), int(h["bins"])) for name, h in
+            ((n, hist[n]) for n in HISTOGRAMS)}  # fmt: skip
+    split = _section(raw, "split")
+    total = float(split["train"]) + float(split["val"]) + float(split["test"])
+    if abs(total - 1.0) > 1e-9:
+        raise ConfigError(f"assets/{STORE_CONFIG}: split fractions sum to {total}, not 1")
+    conc = _section(raw, "concurrency")
+    ret = _section(raw, "retention")
+    samp = _section(raw, "sampler")
+    if samp["feature"] not in HISTOGRAMS:
+        raise ConfigError(f"[sampler] feature must be one of {HISTOGRAMS}, not {samp['feature']!r}")
+    w = _section(raw, "write")
+    return StoreConfig(
+        bins=bins,
+        write=WriteSettings(int(w["max_rows_per_file"]), int(w["row_group_size"]),
+                            str(w["compression"]), bool(w["fsync"])),  # fmt: skip
+        verify_on_read=bool(_section(raw, "integrity")["verify_on_read"]),
+        retry=RetryPolicy(float(conc["lock_timeout_s"]), int(conc["commit_attempts"]),
+                          float(conc["backoff_base_s"]), float(conc["backoff_max_s"])),  # fmt: skip
+        log_retention=str(ret["log_retention"]),
+        deleted_file_retention=str(ret["deleted_file_retention"]),
+        split=SplitSettings(str(split["salt"]), float(split["train"]), float(split["val"]),
+                            float(split["test"])),  # fmt: skip
+        sampler=SamplerSettings(str(samp["feature"]), float(samp["alpha"]),
+                                float(samp["max_weight_ratio"])),  # fmt: skip
+        raw=raw,
+    )
+
+
+@cache
+def load_store_config() -> StoreConfig:
+    return store_config_from_raw(load_toml(STORE_CONFIG))

@@ -1,0 +1,70 @@
+"""Generator checkpoints: plain tensors and JSON-like data, loaded with ``weights_only=True``.
+
+A checkpoint holds everything inference needs (the model's kind and sizes, its weights, the
+normaliser, a standing start frame, the joint order and the store version it was trained on), so
+a simulator can load one file and nothing else.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from runlab.models.baseline_vae import ConditionalVAE
+from runlab.models.cmg import CMG
+from runlab.models.config import BaselineConfig, CMGModelConfig, _section
+from runlab.models.normalization import Normalizer
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing, from another format, or inconsistent."""
+
+
+def build_model(kind: str, sizes: dict[str, Any]) -> nn.Module:
+    if kind == "cmg":
+        return CMG(_section(CMGModelConfig, sizes, "model"))
+    if kind == "baseline":
+        return ConditionalVAE(_section(BaselineConfig, sizes, "baseline"))
+    raise CheckpointError(f"unknown generator kind {kind!r} (known: cmg, baseline)")
+
+
+@dataclass
+class Generator:
+    """A trained generator with its scaling and metadata."""
+
+    model: nn.Module
+    normalizer: Normalizer
+    standing: torch.Tensor  # (58,) raw motion frame of the data's most still standing frame
+    meta: dict[str, Any]
+
+    @property
+    def kind(self) -> str:
+        return self.model.kind  # type: ignore[return-value]
+
+    def save(self, path: Path) -> None:
+        sizes = asdict(self.model.cfg)  # type: ignore[arg-type]
+        payload = {"format": "runlab.cmg/1", "kind": self.kind, "sizes": sizes,
+                   "model": self.model.state_dict(), "normalizer": self.normalizer.state_dict(),
+                   "standing": self.standing, "meta": self.meta}  # fmt: skip
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        torch.save(payload, tmp)
+        tmp.replace(path)
+
+
+def load_generator(path: str | Path, device: str | torch.device = "cpu") -> Generator:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no generator checkpoint at {path}")
+    payload = torch.load(path, map_location=device, weights_only=True)
+    if not isinstance(payload, dict) or payload.get("format") != "runlab.cmg/1":
+        raise CheckpointError(f"{path} is not a runlab generator checkpoint")
+    model = build_model(payload["kind"], payload["sizes"]).to(device)
+    model.load_state_dict(payload["model"])
+    model.eval()
+    return Generator(model, Normalizer.from_state_dict(payload["normalizer"]).to(device),
+                     payload["standing"], payload["meta"])  # fmt: skip

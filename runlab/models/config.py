@@ -1,0 +1,217 @@
+"""The CMG configuration (``assets/cmg.toml``) as typed, validated sections.
+
+Every number that shapes a model, its training or its evaluation lives in the TOML, so a run is
+fully described by the file plus its ``--set`` overrides (both recorded in ``run.json``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, TypeVar
+
+from runlab.config import ConfigError, config_hash, load_toml
+
+DEFAULT_CONFIG = "cmg.toml"
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    command_lowpass_s: float = 0.3  # zero-phase Gaussian sigma on stored commands (0: as stored)
+    val_fraction: float = 0.1
+    test_fraction: float = 0.1
+    split_seed: int = 0
+    accepted_only: bool = True
+
+
+@dataclass(frozen=True)
+class NormalizationConfig:
+    std_floor: float = 0.1  # METRICS.md: z-score std floored at 0.1
+    # Commands are min-max scaled to [-1, 1] over the union of the training range and this box,
+    # so every command the evaluation grid asks for is inside the training scale.
+    command_box_min: tuple[float, float, float] = (0.0, -0.3, -0.5)
+    command_box_max: tuple[float, float, float] = (2.5, 0.3, 0.5)
+
+
+@dataclass(frozen=True)
+class CMGModelConfig:
+    hidden: int = 256
+    experts: int = 4
+    gate_hidden: int = 64
+    layers: int = 3
+    residual: bool = True  # predict m_{t+1} - m_t in z units (same function class, easier fit)
+    condition_every_layer: bool = True  # MVAE-style: the command enters every expert layer
+
+
+@dataclass(frozen=True)
+class BaselineConfig:
+    hidden: int = 256
+    latent: int = 16
+    beta: float = 0.2  # KL weight
+    residual: bool = True
+
+
+@dataclass(frozen=True)
+class ScheduleConfig:
+    teacher_epochs: int = 2  # student probability 0
+    ramp_epochs: int = 6  # then linear to final_student_prob
+    final_student_prob: float = 1.0
+    detach_feedback: bool = False  # False: back-propagate through fed-back predictions
+
+
+@dataclass(frozen=True)
+class SamplerConfig:
+    vx_bin: float = 0.25  # histogram bin width of the window's mean vx
+    power: float = 1.0  # weight = count ** -power (0: uniform)
+    max_ratio: float = 20.0  # largest weight / smallest weight
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    epochs: int = 12
+    iterations_per_epoch: int = 60
+    batch_size: int = 256
+    rollout: int = 8  # prediction steps per window (window = rollout + 1 frames)
+    lr: float = 1e-3
+    lr_min_ratio: float = 0.05
+    warmup_epochs: int = 1
+    weight_decay: float = 1e-5
+    grad_clip: float = 1.0
+    input_noise: float = 0.02  # Gaussian std on the motion input, z units
+    val_windows: int = 512
+    threads: int = 2
+    schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
+    sampler: SamplerConfig = field(default_factory=SamplerConfig)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    fd_n: int = 20000
+    drop_s: float = 0.5
+    window_s: float = 1.0
+    window_stride_s: float = 0.5
+    horizons: tuple[int, ...] = (1, 10, 100)
+    lrec_stride: int = 10
+    lrec_min_segments: int = 5
+    grid_vx: tuple[float, ...] = tuple(0.25 * i for i in range(11))
+    grid_vy: tuple[float, ...] = (-0.3, 0.0, 0.3)
+    grid_wz: tuple[float, ...] = (-0.5, 0.0, 0.5)
+    stability_s: float = 60.0
+    stability_test_starts: int = 2  # test frames per grid command (plus the standing start)
+    divergence_z: float = 8.0
+    joint_limit_margin: float = 0.05  # rad beyond the MJCF range that counts as a breach
+    freeze_ratio: float = 0.2
+    freeze_window_s: float = 2.0
+    freeze_min_data_std: float = 0.02  # rad: cells whose data barely moves are not judged
+    drift_early_s: tuple[float, float] = (5.0, 15.0)
+    drift_late_s: tuple[float, float] = (50.0, 60.0)
+    contact_band: float = 0.04  # m above the lowest sole level that still counts as stance
+    ramp_peak: float = 2.5
+    ramp_s: float = 20.0
+    baseline_samples: int = 1
+
+
+@dataclass(frozen=True)
+class CMGConfig:
+    raw: dict[str, Any]
+    data: DataConfig
+    normalization: NormalizationConfig
+    model: CMGModelConfig
+    baseline: BaselineConfig
+    train: TrainConfig
+    eval: EvalConfig
+    seeds: tuple[int, ...]
+    models: tuple[str, ...]  # which generators the stage trains: "cmg", "baseline"
+    fps: float
+
+    @property
+    def hash(self) -> str:
+        return config_hash(self.raw)
+
+
+def _section(cls: type[T], values: dict[str, Any], where: str) -> T:
+    known = {f.name: f for f in fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ConfigError(f"{where}: unknown keys {unknown}; known: {sorted(known)}")
+    kwargs: dict[str, Any] = {}
+    for name, value in values.items():
+        default = getattr(cls(), name)
+        if hasattr(default, "__dataclass_fields__"):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{where}.{name} must be a table")
+            kwargs[name] = _section(type(default), value, f"{where}.{name}")
+        elif isinstance(default, tuple):
+            kwargs[name] = tuple(value)
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"{where}.{name} must be true or false, got {value!r}")
+            kwargs[name] = value
+        elif isinstance(default, int | float):
+            if not isinstance(value, int | float) or isinstance(value, bool):
+                raise ConfigError(f"{where}.{name} must be a number, got {value!r}")
+            kwargs[name] = type(default)(value)
+        else:
+            kwargs[name] = value
+    return cls(**kwargs)
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str] | None) -> dict[str, Any]:
+    """``section.key=value`` strings (values parsed as JSON when they parse) into ``raw``."""
+    out = json.loads(json.dumps(raw))
+    for item in overrides or []:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise ConfigError(f"override {item!r} is not of the form section.key=value")
+        try:
+            value: Any = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node = out
+        *parents, leaf = key.strip().split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r}: {part!r} is not a table")
+        node[leaf] = value
+    return out
+
+
+def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
+    top = {"data", "normalization", "model", "baseline", "train", "eval", "seeds", "models", "fps"}
+    unknown = sorted(set(raw) - top)
+    if unknown:
+        raise ConfigError(f"{where}: unknown top-level keys {unknown}; known: {sorted(top)}")
+    models = tuple(raw.get("models", ("cmg", "baseline")))
+    bad = sorted(set(models) - {"cmg", "baseline"})
+    if bad:
+        raise ConfigError(f"{where}: unknown models {bad}; known: ['baseline', 'cmg']")
+    seeds = tuple(int(s) for s in raw.get("seeds", (0, 1, 2)))
+    if not seeds:
+        raise ConfigError(f"{where}: seeds must list at least one seed")
+    return CMGConfig(
+        raw=raw,
+        data=_section(DataConfig, raw.get("data", {}), f"{where} [data]"),
+        normalization=_section(NormalizationConfig, raw.get("normalization", {}),
+                               f"{where} [normalization]"),  # fmt: skip
+        model=_section(CMGModelConfig, raw.get("model", {}), f"{where} [model]"),
+        baseline=_section(BaselineConfig, raw.get("baseline", {}), f"{where} [baseline]"),
+        train=_section(TrainConfig, raw.get("train", {}), f"{where} [train]"),
+        eval=_section(EvalConfig, raw.get("eval", {}), f"{where} [eval]"),
+        seeds=seeds,
+        models=models,
+        fps=float(raw.get("fps", 50.0)),
+    )
+
+
+def load_cmg_config(
+    path: str | Path = DEFAULT_CONFIG, overrides: list[str] | None = None
+) -> CMGConfig:
+    raw = apply_overrides(load_toml(path), overrides)
+    return config_from_raw(raw, str(path))
+
+
+def section_dict(section: Any) -> dict[str, Any]:
+    return asdict(section)

@@ -1,0 +1,224 @@
+"""Evaluation of trained generators on the test split, per METRICS.md.
+
+``evaluate_generator`` computes every generator metric for one checkpoint; ``evaluate_run`` does
+it for every (kind, seed) of a ``train-cmg`` run, aggregates mean ± std over seeds and writes the
+JSON, the Markdown table and the plots.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from runlab.models.checkpoint import Generator
+from runlab.models.config import CMGConfig
+from runlab.models.data import ClipArrays, Split
+from runlab.models.gait_metrics import gait_stats, transition_speed, world_duty
+from runlab.models.metrics import (
+    FeatureScale,
+    block_halves,
+    command_cell,
+    fd_with_floor,
+    l_rec,
+    window_features,
+)
+from runlab.models.rollout import rollout
+from runlab.models.stability import SpeedReference, diverged, drift, frozen, grid, speed_reference
+from runlab.robot import G1
+
+GAIT_START_S = 10.0
+
+
+@dataclass(frozen=True)
+class Reference:
+    """What every generator is compared against; computed once per split."""
+
+    split: Split
+    scale: FeatureScale  # window-feature z-scoring (training split)
+    speed: SpeedReference
+    gait: dict[str, Any]
+
+
+def _windows(cfg: CMGConfig) -> tuple[int, int]:
+    return int(cfg.eval.window_s * cfg.fps), int(cfg.eval.window_stride_s * cfg.fps)
+
+
+def build_reference(split: Split, cfg: CMGConfig, g1: G1) -> Reference:
+    win, stride = _windows(cfg)
+    feats = np.concatenate([window_features(c.joint_pos, cfg.fps, win, stride)
+                            for c in split.train.clips])  # fmt: skip
+    scale = FeatureScale.fit(feats, 29)
+    speed = speed_reference(split.train, int(cfg.eval.freeze_window_s * cfg.fps))
+    return Reference(split, scale, speed, reference_gait(split, cfg, g1))
+
+
+def reference_gait(split: Split, cfg: CMGConfig, g1: G1, span_s: float = 4.0) -> dict[str, Any]:
+    """Gait of the data in steady 4 s windows, binned to the vx grid; with world duty if known."""
+    n, step = int(span_s * cfg.fps), int(span_s * cfg.fps / 2)
+    rows = []
+    for clip in (*split.train.clips, *split.val.clips, *split.test.clips):
+        for s in range(0, clip.frames - n + 1, step):
+            c = clip.command[s : s + n]
+            if c[:, 0].std() > 0.1 or np.abs(c[:, 1]).max() > 0.1 or np.abs(c[:, 2]).max() > 0.15:
+                continue
+            vx = float(c[:, 0].mean())
+            st = gait_stats(clip.joint_pos[s : s + n], vx, g1, cfg.fps, cfg.eval.contact_band)
+            wd = world_duty(clip.sole_height[s : s + n]) if clip.sole_height is not None else None
+            rows.append((vx, st, wd))
+    grid_vx = np.asarray(cfg.eval.grid_vx)
+    out: dict[str, Any] = {"vx": grid_vx.tolist(), "windows": len(rows)}
+    for key in ("cadence", "duty", "anti_phase", "implied_speed", "world_duty"):
+        vals = []
+        for v in grid_vx:
+            sel = [r for r in rows if abs(r[0] - v) <= 0.125]
+            xs = [r[2] if key == "world_duty" else getattr(r[1], key) for r in sel]
+            xs = [x for x in xs if x is not None and np.isfinite(x)]
+            vals.append(float(np.mean(xs)) if xs else float("nan"))
+        out[key] = vals
+    out["transition_speed"] = transition_speed(grid_vx, np.asarray(out["duty"]))
+    out["transition_speed_world"] = transition_speed(grid_vx, np.asarray(out["world_duty"]))
+    return out
+
+
+def _clip_rollouts(gen: Generator, clips: ClipArrays, samples: int, seed: int) -> list[np.ndarray]:
+    """One open-loop rollout per clip (``samples`` per clip for a stochastic generator), each
+    from the clip's first frame under the clip's own commands."""
+    t_max = max(c.frames for c in clips.clips)
+    starts, cmds = [], []
+    for clip in clips.clips:
+        pad = np.repeat(clip.command[-1:], t_max - clip.frames, axis=0)
+        starts.append(clip.motion[0])
+        cmds.append(np.concatenate([clip.command, pad])[: t_max - 1])
+    starts_a = np.tile(np.asarray(starts), (samples, 1))
+    cmds_a = np.tile(np.asarray(cmds), (samples, 1, 1))
+    traj = rollout(gen, starts_a, cmds_a, seed=seed)
+    return [traj[k][: clips.clips[k % len(clips)].frames] for k in range(len(traj))]
+
+
+def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dict[str, Any]:
+    test, drop = ref.split.test, int(round(cfg.eval.drop_s * cfg.fps))
+    samples = cfg.eval.baseline_samples if gen.model.stochastic else 1
+    trajs = _clip_rollouts(gen, test, samples, seed)
+    win, stride = _windows(cfg)
+    g_frames = np.concatenate([t[drop:] for t in trajs])
+    r_frames, r_half, g_feats, r_feats, r_whalf = [], [], [], [], []
+    for clip in test.clips:
+        r_frames.append(clip.motion[drop:])
+        r_half.append(block_halves(clip.frames - drop, int(cfg.fps)))
+        f = window_features(clip.joint_pos[drop:], cfg.fps, win, stride)
+        r_feats.append(f)
+        r_whalf.append((np.arange(len(f)) // 2) % 2)
+    for t in trajs:
+        g_feats.append(window_features(t[drop:, :29], cfg.fps, win, stride))
+    norm = gen.normalizer
+    rz, rh = norm.motion_np(np.concatenate(r_frames)), np.concatenate(r_half)
+    frame = fd_with_floor(norm.motion_np(g_frames), rz[rh == 0], rz[rh == 1], cfg.eval.fd_n, seed)
+    rf, wh = ref.scale(np.concatenate(r_feats)), np.concatenate(r_whalf)
+    gf = ref.scale(np.concatenate(g_feats))
+    window = fd_with_floor(gf, rf[wh == 0], rf[wh == 1], cfg.eval.fd_n, seed)
+    return {"fd_frame": {**frame.as_dict(), "generated_pool": len(g_frames),
+                         "reference_pool": len(rz), "rollouts": len(trajs)},
+            "fd_win": {**window.as_dict(), "generated_pool": len(gf), "reference_pool": len(rf)}}  # fmt: skip
+
+
+def lrec_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dict[str, Any]:
+    ec = cfg.eval
+    h_max = max(ec.horizons)
+    starts, cmds, truth, cells = [], [], [], []
+    for clip in ref.split.test.clips:
+        for s in range(0, clip.frames - h_max, ec.lrec_stride):
+            starts.append(clip.motion[s])
+            cmds.append(clip.command[s : s + h_max])
+            truth.append(clip.joint_pos[s : s + h_max + 1])
+            cells.append(command_cell(clip.command[s : s + h_max].mean(0), ec.grid_vx,
+                                      ec.grid_vy, ec.grid_wz))  # fmt: skip
+    if not starts:
+        return {"segments": 0, **{f"h{h}": float("nan") for h in ec.horizons}}
+    traj = rollout(gen, np.asarray(starts), np.asarray(cmds), seed=seed)
+    truth_a = np.asarray(truth)
+    errors = {h: ((traj[:, h, :29] - truth_a[:, h]) ** 2).mean(1) for h in ec.horizons}
+    n_cells = len(ec.grid_vx) * len(ec.grid_vy) * len(ec.grid_wz)
+    return {**l_rec(errors, cells, ec.lrec_min_segments, n_cells), "unit": "rad^2"}
+
+
+def stability_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1,
+                      seed: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:  # fmt: skip
+    ec = cfg.eval
+    commands = grid(cfg.eval)
+    rng = np.random.default_rng(seed)
+    test_frames = ref.split.test.motion()
+    picks = rng.choice(len(test_frames), ec.stability_test_starts, replace=False)
+    starts = [gen.standing.numpy().astype(np.float64)] + [test_frames[i] for i in picks]
+    kinds = ["standing"] + ["test"] * len(picks)
+    steps = int(ec.stability_s * cfg.fps)
+    b_start = np.repeat(np.asarray(starts), len(commands), axis=0)
+    b_cmd = np.tile(commands, (len(starts), 1))
+    traj = rollout(gen, b_start, np.repeat(b_cmd[:, None, :], steps, axis=1), seed=seed)
+    norm = gen.normalizer
+    z = (traj - norm.mean.numpy()) / norm.std.numpy()
+    div = diverged(traj, z, g1.lower, g1.upper, ec)
+    del z
+    frz, judged = frozen(traj, b_cmd, ref.speed, cfg.fps, ec)
+    start_kind = np.repeat(np.asarray(kinds), len(commands))
+    out: dict[str, Any] = {"rollouts": len(traj), "seconds": ec.stability_s,
+                           "commands": len(commands)}  # fmt: skip
+    for kind in ("standing", "test"):
+        sel = start_kind == kind
+        js = sel & judged
+        out[kind] = {
+            "rollouts": int(sel.sum()),
+            "divergence_rate": float(div[sel].mean()),
+            "freeze_rate": float(frz[js].mean()) if js.any() else float("nan"),
+            "freeze_judged": int(js.sum()),
+            "diverged_commands": b_cmd[sel & div].round(3).tolist(),
+            "frozen_commands": b_cmd[js & frz].round(3).tolist(),
+        }
+    out["drift"] = drift(traj, ~div, ref.scale, cfg.fps, ec, ec.fd_n, seed)
+    straight = np.flatnonzero((start_kind == "standing") & (b_cmd[:, 1] == 0) & (b_cmd[:, 2] == 0))
+    return out, {"gait_traj": traj[straight], "gait_vx": b_cmd[straight, 0],
+                 "gait_ok": ~div[straight]}  # fmt: skip
+
+
+def gait_metrics(arrays: dict[str, np.ndarray], cfg: CMGConfig, g1: G1) -> dict[str, Any]:
+    first = int(GAIT_START_S * cfg.fps)
+    rows = {k: [] for k in ("cadence", "duty", "anti_phase", "implied_speed", "step_length")}
+    for traj, vx, ok in zip(arrays["gait_traj"], arrays["gait_vx"], arrays["gait_ok"],
+                            strict=True):  # fmt: skip
+        st = gait_stats(traj[first:, :29], float(vx), g1, cfg.fps, cfg.eval.contact_band) if ok \
+            else None  # fmt: skip
+        for k in rows:
+            rows[k].append(float(getattr(st, k)) if st is not None else float("nan"))
+    vx = arrays["gait_vx"].astype(float)
+    cad = np.asarray(rows["cadence"])
+    moving = (vx >= 0.5) & np.isfinite(cad)
+    slope = float(np.polyfit(vx[moving], cad[moving], 1)[0]) if moving.sum() >= 2 else float("nan")
+    imp = np.asarray(rows["implied_speed"])
+    err = np.abs(imp - vx)[vx >= 0.5]
+    return {"vx": vx.tolist(), **rows, "cadence_slope_spm_per_m_s": slope,
+            "transition_speed": transition_speed(vx, np.asarray(rows["duty"])),
+            "implied_speed_mae": float(np.nanmean(err)) if np.isfinite(err).any() else float("nan"),
+            "anti_phase_mean": float(np.nanmean(rows["anti_phase"]))
+            if np.isfinite(rows["anti_phase"]).any() else float("nan")}  # fmt: skip
+
+
+def ramp(gen: Generator, cfg: CMGConfig, seed: int) -> dict[str, np.ndarray]:
+    """A 0 → peak → 0 m/s triangle of ``ramp_s`` seconds from standing (the joint strip plot)."""
+    n = int(cfg.eval.ramp_s * cfg.fps)
+    vx = cfg.eval.ramp_peak * (1 - np.abs(np.linspace(-1, 1, n)))
+    cmd = np.zeros((1, n, 3))
+    cmd[0, :, 0] = vx
+    traj = rollout(gen, gen.standing.numpy()[None].astype(np.float64), cmd, seed=seed)[0]
+    return {"t": np.arange(n + 1) / cfg.fps, "vx": np.r_[vx, vx[-1]], "q": traj[:, :29]}
+
+
+def evaluate_generator(gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1,
+                       seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
+    """All metrics of one generator (JSON-able) and the arrays the plots need."""
+    out = fd_metrics(gen, ref, cfg, seed)
+    out["l_rec"] = lrec_metrics(gen, ref, cfg, seed)
+    stab, arrays = stability_metrics(gen, ref, cfg, g1, seed)
+    out["stability"] = stab
+    out["gait"] = gait_metrics(arrays, cfg, g1)
+    return out, {"ramp": ramp(gen, cfg, seed)}

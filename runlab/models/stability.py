@@ -1,0 +1,110 @@
+"""Long open-loop rollouts (METRICS.md "Stability"): divergence, freeze and drift.
+
+Every grid command is held for ``stability_s`` seconds from the data's standing frame and from
+test frames. A rollout diverges when any z-score exceeds ``divergence_z``, a joint leaves its MJCF
+range by more than ``joint_limit_margin``, or a value is not finite. It freezes when, after the
+first 5 s, the rolling (``freeze_window_s``) leg-joint standard deviation drops below
+``freeze_ratio`` of the data's at that planar speed; cells whose data barely moves
+(below ``freeze_min_data_std``, e.g. standing) are not judged and are counted as such. Drift is
+FD_win between the windows of 5-15 s and of 50-60 s of all non-diverged rollouts, with its floor
+(5-15 s windows of two halves of the rollouts).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from runlab.models.config import EvalConfig
+from runlab.models.data import ClipArrays
+from runlab.models.gait_metrics import rolling_std
+from runlab.models.metrics import FeatureScale, fd_with_floor, window_features
+
+LEG_JOINTS = slice(0, 12)
+SETTLE_S = 5.0
+
+
+def grid(cfg: EvalConfig) -> np.ndarray:
+    """All grid commands (C, 3), vx-major."""
+    return np.array([(vx, vy, wz) for vx in cfg.grid_vx for vy in cfg.grid_vy
+                     for wz in cfg.grid_wz], dtype=np.float64)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class SpeedReference:
+    """The data's rolling leg-joint std by planar-speed bin."""
+
+    edges: np.ndarray
+    std: np.ndarray  # NaN for empty bins
+
+    def at(self, speed: float) -> float:
+        centres = 0.5 * (self.edges[1:] + self.edges[:-1])
+        ok = np.isfinite(self.std)
+        if not ok.any():
+            return float("nan")
+        i = np.argmin(np.where(ok, np.abs(centres - speed), np.inf))
+        return float(self.std[i])
+
+
+def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> SpeedReference:
+    stds, speeds = [], []
+    for clip in data.clips:
+        if clip.frames < window:
+            continue
+        stds.append(rolling_std(clip.joint_pos[:, LEG_JOINTS], window).mean(1))
+        speeds.append(np.hypot(clip.command[:, 0], clip.command[:, 1]))
+    s, v = np.concatenate(stds), np.concatenate(speeds)
+    edges = np.arange(0.0, max(v.max(), 2.5) + 2 * bin_width, bin_width)
+    idx = np.clip(np.digitize(v, edges) - 1, 0, len(edges) - 2)
+    med = np.array([np.median(s[idx == i]) if (idx == i).any() else np.nan
+                    for i in range(len(edges) - 1)])  # fmt: skip
+    return SpeedReference(edges, med)
+
+
+def diverged(traj: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+             cfg: EvalConfig) -> np.ndarray:  # fmt: skip
+    """(B,) per rollout: non-finite, |z| beyond the limit, or a joint-limit breach."""
+    q = traj[..., :29]
+    bad = ~np.isfinite(traj).all(axis=(1, 2))
+    with np.errstate(invalid="ignore"):
+        bad |= (np.abs(np.nan_to_num(z, nan=np.inf)) > cfg.divergence_z).any(axis=(1, 2))
+        m = cfg.joint_limit_margin
+        bad |= ((q < lower - m) | (q > upper + m)).any(axis=(1, 2))
+    return bad
+
+
+def frozen(traj: np.ndarray, commands: np.ndarray, ref: SpeedReference, fps: float,
+           cfg: EvalConfig) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """(frozen, judged) per rollout."""
+    window = int(cfg.freeze_window_s * fps)
+    settle = int(SETTLE_S * fps)
+    out, judged = np.zeros(len(traj), bool), np.zeros(len(traj), bool)
+    for i, (x, c) in enumerate(zip(traj, commands, strict=True)):
+        data_std = ref.at(float(np.hypot(c[0], c[1])))
+        if not np.isfinite(data_std) or data_std < cfg.freeze_min_data_std:
+            continue
+        judged[i] = True
+        std = rolling_std(np.nan_to_num(x[settle:, LEG_JOINTS]), window).mean(1)
+        out[i] = bool(std[window // 2 : len(std) - window // 2].min() < cfg.freeze_ratio * data_std)
+    return out, judged
+
+
+def drift(traj: np.ndarray, ok: np.ndarray, scale: FeatureScale, fps: float, cfg: EvalConfig,
+          n_max: int, seed: int) -> dict[str, float | int]:  # fmt: skip
+    win, stride = int(cfg.window_s * fps), int(cfg.window_stride_s * fps)
+
+    def feats(rows: np.ndarray, span: tuple[float, float]) -> np.ndarray:
+        lo, hi = int(span[0] * fps), int(span[1] * fps) + 1
+        parts = [window_features(x[lo:hi, :29], fps, win, stride) for x in traj[rows]]
+        return scale(np.concatenate(parts)) if parts else np.zeros((0, 1))
+
+    rows = np.flatnonzero(ok)
+    if rows.size < 2:
+        return {"fd": float("nan"), "floor": float("nan"), "n": 0, "rollouts": int(rows.size)}
+    early, late = feats(rows, cfg.drift_early_s), feats(rows, cfg.drift_late_s)
+    half = np.arange(rows.size) % 2 == 0
+    early_a, early_b = feats(rows[half], cfg.drift_early_s), feats(rows[~half], cfg.drift_early_s)
+    res = fd_with_floor(late, early_a, early_b, n_max, seed)
+    full = fd_with_floor(late, early, early, n_max, seed)  # informative: late vs all early
+    return {**res.as_dict(), "fd_vs_all_early": full.fd_a, "rollouts": int(rows.size)}

@@ -1,0 +1,289 @@
+"""Training of a generator (CMG or the CVAE baseline) on rollout windows with scheduled sampling.
+
+One epoch is ``iterations_per_epoch`` batches drawn by the velocity-weighted sampler. Each batch
+is a set of windows of ``rollout + 1`` frames: the model predicts every next frame, and from the
+second step on each sample is fed either the ground truth (teacher) or its own previous prediction
+(student) with the epoch's student probability. Everything random is drawn from generators that
+the checkpoint saves, so an interrupted run resumed from ``last.pt`` continues bit for bit.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from torch import nn
+
+from runlab.models.checkpoint import Generator, build_model
+from runlab.models.config import CMGConfig, section_dict
+from runlab.models.data import Split, Windows, make_windows
+from runlab.models.normalization import Normalizer
+from runlab.models.sampler import WeightedWindowSampler, velocity_weights
+from runlab.models.schedule import lr_factor, phase_name, student_probability
+
+console = Console()
+
+
+def rollout_loss(
+    model: nn.Module,
+    motion: torch.Tensor,
+    command: torch.Tensor,
+    p_student: float,
+    *,
+    noise: float = 0.0,
+    generator: torch.Generator | None = None,
+    detach_feedback: bool = False,
+    record: list[torch.Tensor] | None = None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean MSE over a multi-step rollout (normalised windows (B, L+1, D)); returns (mse, aux).
+
+    ``record`` (tests) receives the motion input of every step before noise is added.
+    """
+    steps = motion.shape[1] - 1
+    current = motion[:, 0]
+    mse = motion.new_zeros(())
+    aux = motion.new_zeros(())
+    for k in range(steps):
+        if record is not None:
+            record.append(current.detach().clone())
+        x = current
+        if noise > 0:
+            x = x + noise * torch.randn(x.shape, generator=generator, dtype=x.dtype)
+        target = motion[:, k + 1]
+        pred, extra = model.step_train(x, command[:, k], target, generator)
+        mse = mse + torch.mean((pred - target) ** 2)
+        aux = aux + extra
+        if k + 1 < steps:
+            feed = pred.detach() if detach_feedback else pred
+            if p_student >= 1.0:
+                current = feed
+            elif p_student <= 0.0:
+                current = target
+            else:
+                use = torch.rand((x.shape[0], 1), generator=generator) < p_student
+                current = torch.where(use, feed, target)
+    return mse / steps, aux / steps
+
+
+@torch.no_grad()
+def generated_rollout_mse(model: nn.Module, motion: torch.Tensor, command: torch.Tensor,
+                          teacher: bool, seed: int = 0) -> float:  # fmt: skip
+    """Validation: the generation path (prior samples for a CVAE), teacher-forced or open loop."""
+    gen = torch.Generator().manual_seed(seed)
+    current, total = motion[:, 0], 0.0
+    for k in range(motion.shape[1] - 1):
+        pred = model.step(current, command[:, k], gen)
+        total += float(torch.mean((pred - motion[:, k + 1]) ** 2))
+        current = motion[:, k + 1] if teacher else pred
+    return total / (motion.shape[1] - 1)
+
+
+def standing_frame(split: Split) -> np.ndarray:
+    """The stillest training frame with a (near) zero command; the robot's default pose if none."""
+    best, best_score = None, np.inf
+    for clip in split.train.clips:
+        still = np.linalg.norm(clip.command, axis=1) < 0.05
+        if still.any():
+            score = np.linalg.norm(clip.joint_vel, axis=1)
+            score = np.where(still, score, np.inf)
+            i = int(np.argmin(score))
+            if score[i] < best_score:
+                best, best_score = clip.motion[i], score[i]
+    if best is not None:
+        return best
+    from runlab.robot import load_g1
+
+    return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)])
+
+
+@dataclass
+class TrainResult:
+    out_dir: Path
+    generator: Path
+    history: list[dict[str, Any]]
+    best_epoch: int
+    sampler_report: dict[str, Any]
+    seconds: float
+    resumed_from: int | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Trainer:
+    def __init__(self, kind: str, cfg: CMGConfig, split: Split, seed: int, out_dir: Path,
+                 meta: dict[str, Any] | None = None, progress: bool = True):  # fmt: skip
+        self.kind, self.cfg, self.seed, self.out_dir = kind, cfg, seed, Path(out_dir)
+        self.meta, self.progress = dict(meta or {}), progress
+        tc = cfg.train
+        nc = cfg.normalization
+        self.normalizer = Normalizer.fit(split.train.motion(), split.train.commands(),
+                                         nc.std_floor, nc.command_box_min, nc.command_box_max)  # fmt: skip
+        self.standing = torch.tensor(standing_frame(split), dtype=torch.float32)
+        self.joint_names = split.train.joint_names
+        self.train_w = make_windows(split.train, tc.rollout + 1)
+        self.val_w = make_windows(split.val, tc.rollout + 1)
+        self.train_m, self.train_c = self._scaled(self.train_w)
+        self.val_m, self.val_c = self._val_batch()
+        vx = self.train_w.mean_vx()
+        sc = tc.sampler
+        self.sampler = WeightedWindowSampler(
+            velocity_weights(vx, sc.vx_bin, sc.power, sc.max_ratio), seed=seed + 1)
+        self.sampler_report = self.sampler.report(vx, sc.vx_bin)
+        torch.manual_seed(seed)
+        sizes = section_dict(cfg.model if kind == "cmg" else cfg.baseline)
+        self.model = build_model(kind, sizes)
+        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=tc.lr,
+                                           weight_decay=tc.weight_decay)  # fmt: skip
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer,
+                                                           lambda s: lr_factor(s, tc))  # fmt: skip
+        self.generator = torch.Generator().manual_seed(seed + 2)
+        self.epoch = 0  # next epoch to run
+        self.history: list[dict[str, Any]] = []
+        self.best = (float("inf"), -1)
+
+    def _scaled(self, w: Windows) -> tuple[torch.Tensor, torch.Tensor]:
+        m = self.normalizer.motion(torch.from_numpy(w.motion))
+        c = self.normalizer.command(torch.from_numpy(w.command))
+        return m, c
+
+    def _val_batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        w = self.val_w
+        n = min(self.cfg.train.val_windows, len(w.starts))
+        idx = np.linspace(0, len(w.starts) - 1, n).round().astype(np.int64)
+        m, c = w.gather(idx)
+        return (self.normalizer.motion(torch.from_numpy(m)),
+                self.normalizer.command(torch.from_numpy(c)))  # fmt: skip
+
+    def _batch(self) -> tuple[torch.Tensor, torch.Tensor]:
+        idx = self.sampler.draw(self.cfg.train.batch_size)
+        rows = torch.from_numpy(self.train_w.starts[idx][:, None]
+                                + np.arange(self.train_w.length)[None, :])  # fmt: skip
+        return self.train_m[rows], self.train_c[rows]
+
+    # --- state -------------------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "scheduler": self.scheduler.state_dict(), "sampler": self.sampler.state_dict(),
+                "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
+                "epoch": self.epoch, "history": json.dumps(self.history),
+                "best": list(self.best), "kind": self.kind, "seed": self.seed,
+                "config_hash": self.cfg.hash}  # fmt: skip
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state.get("config_hash") != self.cfg.hash or state.get("kind") != self.kind:
+            raise RuntimeError("cannot resume: the checkpoint was made with another config or "
+                               "model kind (use a new run name or drop --resume)")  # fmt: skip
+        self.model.load_state_dict(state["model"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.scheduler.load_state_dict(state["scheduler"])
+        self.sampler.load_state_dict(state["sampler"])
+        self.generator.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        self.epoch = int(state["epoch"])
+        self.history = json.loads(state["history"])
+        self.best = (float(state["best"][0]), int(state["best"][1]))
+
+    @property
+    def last_path(self) -> Path:
+        return self.out_dir / "checkpoints" / "last.pt"
+
+    @property
+    def generator_path(self) -> Path:
+        return self.out_dir / "generator.pt"
+
+    def save_last(self) -> None:
+        self.last_path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.last_path.with_suffix(".tmp")
+        torch.save(self.state_dict(), tmp)
+        tmp.replace(self.last_path)
+
+    def resume(self) -> int | None:
+        if not self.last_path.is_file():
+            return None
+        self.load_state_dict(torch.load(self.last_path, weights_only=True))
+        return self.epoch
+
+    def export_generator(self, path: Path, epoch: int) -> None:
+        meta = {**self.meta, "kind": self.kind, "seed": self.seed, "epoch": epoch,
+                "joint_names": list(self.joint_names), "config_hash": self.cfg.hash}  # fmt: skip
+        Generator(self.model, self.normalizer, self.standing, meta).save(path)
+
+    # --- loop --------------------------------------------------------------------------------
+
+    def train_epoch(self, bar: Progress | None = None, task: Any = None) -> dict[str, float]:
+        tc = self.cfg.train
+        p = student_probability(self.epoch, tc.schedule)
+        self.model.train()
+        losses, auxes = [], []
+        for _ in range(tc.iterations_per_epoch):
+            m, c = self._batch()
+            mse, aux = rollout_loss(self.model, m, c, p, noise=tc.input_noise,
+                                    generator=self.generator,
+                                    detach_feedback=tc.schedule.detach_feedback)  # fmt: skip
+            loss = mse + aux
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip)
+            self.optimizer.step()
+            self.scheduler.step()
+            losses.append(mse.item())
+            auxes.append(aux.item())
+            if bar is not None:
+                bar.update(task, advance=1, description=f"loss {losses[-1]:.4f}")
+        self.model.eval()
+        return {"train_mse": float(np.mean(losses)), "train_aux": float(np.mean(auxes)),
+                "student_prob": p, "phase": phase_name(self.epoch, tc.schedule),
+                "lr": float(self.scheduler.get_last_lr()[0])}  # fmt: skip
+
+    def validate(self) -> dict[str, float]:
+        self.model.eval()
+        return {"val_teacher": generated_rollout_mse(self.model, self.val_m, self.val_c, True),
+                "val_rollout": generated_rollout_mse(self.model, self.val_m, self.val_c, False)}
+
+    def fit(self, resume: bool = False, stop_after: int | None = None) -> TrainResult:
+        """Train to ``cfg.train.epochs`` (or stop after epoch ``stop_after``, for tests)."""
+        from torch.utils.tensorboard import SummaryWriter
+
+        start = time.perf_counter()
+        resumed = self.resume() if resume else None
+        tc = self.cfg.train
+        step0 = self.epoch * tc.iterations_per_epoch
+        writer = SummaryWriter(str(self.out_dir / "tensorboard"), purge_step=step0 or None)
+        last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
+        columns = (TextColumn(f"[bold]{self.kind} s{self.seed}"), TextColumn("ep {task.fields[ep]}"),
+                   BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                   TextColumn("{task.description}"))  # fmt: skip
+        with Progress(*columns, console=console, disable=not self.progress, transient=True) as bar:
+            while self.epoch < last:
+                task = bar.add_task("", total=tc.iterations_per_epoch, ep=self.epoch + 1)
+                row = {"epoch": self.epoch + 1, **self.train_epoch(bar, task), **self.validate()}
+                bar.remove_task(task)
+                self.history.append(row)
+                step = (self.epoch + 1) * tc.iterations_per_epoch
+                for key, value in row.items():
+                    if isinstance(value, float):
+                        writer.add_scalar(f"{self.kind}/{key}", value, step)
+                if row["val_rollout"] < self.best[0]:
+                    self.best = (row["val_rollout"], row["epoch"])
+                    self.export_generator(self.generator_path, row["epoch"])
+                self.epoch += 1
+                self.save_last()
+                if self.progress:
+                    console.print(
+                        f"{self.kind} seed {self.seed} epoch {row['epoch']}/{tc.epochs} "
+                        f"({row['phase']}, p_student={row['student_prob']:.2f}) "
+                        f"lr {row['lr']:.2e} train {row['train_mse']:.4f} "
+                        f"val teacher {row['val_teacher']:.4f} rollout {row['val_rollout']:.4f}")
+        writer.close()
+        self.export_generator(self.out_dir / "generator_last.pt", self.epoch)
+        if not self.generator_path.is_file():  # validation never finite: keep the last weights
+            self.export_generator(self.generator_path, self.epoch)
+        return TrainResult(self.out_dir, self.generator_path, self.history, self.best[1],
+                           self.sampler_report, time.perf_counter() - start, resumed)  # fmt: skip

@@ -1,0 +1,96 @@
+"""Curation settings from ``assets/curate.toml``, with ``--set key=value`` overrides."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+from typing import Any
+
+from runlab.config import ConfigError, config_hash, load_toml
+from runlab.datasets.schema import CLIPS_SCHEMA
+
+CURATE_CONFIG = "curate.toml"
+CLASSES = ("stand", "walk", "run", "mixed")
+
+
+@dataclass(frozen=True)
+class MetricRule:
+    column: str
+    max: float | None = None
+    min: float | None = None
+
+
+@dataclass(frozen=True)
+class CurateConfig:
+    raw: dict[str, Any]
+
+    @property
+    def hash(self) -> str:
+        return config_hash(self.raw)
+
+    @property
+    def command(self) -> dict[str, Any]:
+        return self.raw["command"]
+
+    @property
+    def classify(self) -> dict[str, Any]:
+        return self.raw["classify"]
+
+    @property
+    def reject(self) -> dict[str, Any]:
+        return self.raw["reject"]
+
+    @property
+    def mirror(self) -> dict[str, Any]:
+        return self.raw["mirror"]
+
+    @property
+    def max_frames(self) -> int:
+        return int(self.raw["batch"]["max_frames"])
+
+    @property
+    def metric_rules(self) -> list[MetricRule]:
+        return [MetricRule(r["column"], r.get("max"), r.get("min"))
+                for r in self.reject.get("metric", [])]  # fmt: skip
+
+
+def _set(raw: dict[str, Any], dotted: str, value: Any) -> None:
+    node = raw
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        if not isinstance(node.get(part), dict):
+            raise ConfigError(f"--set {dotted}: {part!r} is not a section of {CURATE_CONFIG}")
+        node = node[part]
+    if parts[-1] not in node:
+        raise ConfigError(f"--set {dotted}: {CURATE_CONFIG} has no setting {dotted!r}")
+    node[parts[-1]] = value
+
+
+def validate(raw: dict[str, Any]) -> None:
+    for section in ("command", "classify", "reject", "mirror", "batch"):
+        if section not in raw:
+            raise ConfigError(f"assets/{CURATE_CONFIG}: missing section [{section}]")
+    bad = [c for c in raw["reject"].get("allowed_classes", []) if c not in CLASSES]
+    if bad:
+        raise ConfigError(f"[reject] allowed_classes {bad} are not classes {CLASSES}")
+    if raw["reject"].get("missing_metric") not in ("pass", "reject"):
+        raise ConfigError("[reject] missing_metric must be 'pass' or 'reject'")
+    columns = set(CLIPS_SCHEMA.names)
+    for rule in raw["reject"].get("metric", []):
+        if rule.get("column") not in columns:
+            raise ConfigError(f"[[reject.metric]] column {rule.get('column')!r} is not a clips column")
+        if rule.get("max") is None and rule.get("min") is None:
+            raise ConfigError(f"[[reject.metric]] {rule['column']}: give max and/or min")
+    c = raw["classify"]
+    if not 0 < c["run_max_duty"] < c["stand_min_duty"] <= 1:
+        raise ConfigError("[classify] need 0 < run_max_duty < stand_min_duty <= 1")
+    if not 0 < float(raw["command"]["cutoff_hz"]):
+        raise ConfigError("[command] cutoff_hz must be positive")
+
+
+def load_curate_config(overrides: dict[str, Any] | None = None) -> CurateConfig:
+    raw = copy.deepcopy(load_toml(CURATE_CONFIG))
+    for key, value in (overrides or {}).items():
+        _set(raw, key, value)
+    validate(raw)
+    return CurateConfig(raw)
