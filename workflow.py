@@ -102,10 +102,10 @@ def _run(stage: Stage, ctx: StageContext, force: bool) -> int:
 
 
 def _list_stages() -> None:
-    console.print("[bold]runlab stages[/bold] (python workflow.py <stage> --help for options)")
+    print("runlab stages (python workflow.py <stage> --help for options)")
     width = max(len(s.name) for s in STAGES)
     for stage in STAGES:
-        console.print(f"  {stage.name:<{width}}  {stage.help}")
+        print(f"  {stage.name:<{width}}  {stage.help}")
 
 
 def main(argv: list[str] | None = None) -> int:

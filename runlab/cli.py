@@ -22,8 +22,12 @@ _SHARED_MENAGERIE = REPO_ROOT.parent / "shared" / "menagerie"
 
 def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--json", action="store_true", default=argparse.SUPPRESS,
-                        help="print one JSON document instead of tables")  # fmt: skip
+    common.add_argument(
+        "--json",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="print one JSON document instead of tables",
+    )
     parser = argparse.ArgumentParser(prog="runlab", description=__doc__, parents=[common])
     parser.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
     parser.add_argument("--store", help="clip store folder (default: <data>/store)")
@@ -40,8 +44,11 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("histogram", parents=[common], help="velocity histograms of a version")
     p.add_argument("version", nargs="?")
     p.add_argument("--png", help="also write the four histograms as a PNG")
-    p.add_argument("--subset", default="accepted+mirrored",
-                   help="all | accepted | accepted+mirrored (text output; the PNG shows all)")  # fmt: skip
+    p.add_argument(
+        "--subset",
+        default="accepted+mirrored",
+        help="all | accepted | accepted+mirrored (text output; the PNG shows all)",
+    )
     p = sub.add_parser("tag", parents=[common], help="name a version")
     p.add_argument("version")
     p.add_argument("name")
@@ -60,6 +67,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, help="resample to this rate (LAFAN1 CSV is 30 Hz)")
     p = sub.add_parser("verify", parents=[common], help="re-hash the data files of versions")
     p.add_argument("versions", nargs="*", help="default: every version")
+    p = sub.add_parser(
+        "sampler",
+        parents=[common],
+        help="speed-balanced sampling of training windows: weights and histograms",
+    )
+    p.add_argument("version", nargs="?")
+    p.add_argument("--window", type=int, default=16, help="frames per window")
+    p.add_argument("--stride", type=int, default=1)
+    p.add_argument("--split", default="train", help="train | val | test | all")
+    p.add_argument("--draws", type=int, default=200_000, help="samples drawn for the report")
+    p.add_argument("--seed", type=int, default=0)
     p = sub.add_parser("hash", parents=[common], help="content hash of a version's frames")
     p.add_argument("version", nargs="?")
     p.add_argument("--recompute", action="store_true", help="recompute it from the frames")
@@ -82,14 +100,17 @@ def _histogram(store, args) -> dict[str, Any]:
     if args.subset not in hists:
         raise ValueError(f"unknown subset {args.subset!r}; known: {', '.join(hists)}")
     out: dict[str, Any] = {
-        "version": v, "subset": args.subset,
+        "version": v,
+        "subset": args.subset,
         "histograms": {k: h.as_dict() for k, h in hists[args.subset].items()},
         "subsets": {s: {k: h.as_dict() for k, h in hs.items()} for s, hs in hists.items()},
-    }  # fmt: skip
+    }
     if args.png:
         counts = store.version_info(v).metadata.get("store_counts") or {}
-        title = (f"{store.root} version {v}: {counts.get('accepted', '?')} accepted clips, "
-                 f"{counts.get('mirrored', 0)} mirrored")  # fmt: skip
+        title = (
+            f"{store.root} version {v}: {counts.get('accepted', '?')} accepted clips, "
+            f"{counts.get('mirrored', 0)} mirrored"
+        )
         out["png"] = str(histogram_png(hists, args.png, title))
     return out
 
@@ -127,19 +148,49 @@ def _run(args: argparse.Namespace) -> tuple[Any, Any, int]:
     if cmd == "export":
         from runlab.datasets.export import export_clips
 
-        m = export_clips(store, args.out, args.format, args.version, clip_ids=args.clip,
-                         accepted_only=not args.all, include_mirrors=not args.no_mirrors,
-                         fps=args.fps)  # fmt: skip
+        m = export_clips(
+            store,
+            args.out,
+            args.format,
+            args.version,
+            clip_ids=args.clip,
+            accepted_only=not args.all,
+            include_mirrors=not args.no_mirrors,
+            fps=args.fps,
+        )
         return m, f"exported {len(m['clips'])} clips of version {m['version']} to {args.out}", 0
     if cmd == "verify":
         v = queries.verify(store, args.versions or None).as_dict()
         return v, render.verify(v), 0 if v["ok"] else 1
+    if cmd == "sampler":
+        from runlab.datasets.sampler import sampler_for
+        from runlab.datasets.torch_dataset import WindowDataset
+
+        split = None if args.split == "all" else args.split
+        ds = WindowDataset.from_store(
+            store, args.version, args.window, stride=args.stride, split=split
+        )
+        if len(ds) == 0:
+            raise ValueError(f"no {args.window}-frame windows in split {args.split!r}")
+        r = sampler_for(ds, seed=args.seed).report(n_draws=args.draws)
+        data = {
+            "version": ds.arrays.version,
+            "windows": len(ds),
+            "split": args.split,
+            **r.as_dict(),
+        }
+        return data, render.sampler(data), 0
     if cmd == "hash":
         if args.recompute:
             r = queries.content_hash(store, args.version, recompute=True)
-            data = {"version": r.version, "recorded": r.recorded, "recomputed": r.recomputed,
-                    "clips": r.clips_checked, "mismatched_clips": r.mismatched_clips,
-                    "ok": r.ok}  # fmt: skip
+            data = {
+                "version": r.version,
+                "recorded": r.recorded,
+                "recomputed": r.recomputed,
+                "clips": r.clips_checked,
+                "mismatched_clips": r.mismatched_clips,
+                "ok": r.ok,
+            }
             text = f"version {r.version}: {r.recomputed} ({'ok' if r.ok else 'MISMATCH'})"
             return data, text, 0 if r.ok else 1
         v = store.resolve(args.version)

@@ -39,11 +39,19 @@ STAGES: tuple[Stage, ...] = (
         help="generate the AMASS-format locomotion fixtures and the synthetic body models",
         run=_lazy("runlab.pipeline.fixtures_stage:run"),
         configs=("fixtures.toml", "body/synthetic_skeleton.toml"),
-        code=(
-            "runlab/pipeline/fixtures.py",
-            "runlab/pipeline/gait.py",
-            "runlab/pipeline/synthetic_body.py",
-            "runlab/pipeline/skeleton.py",
+        code=tuple(
+            f"runlab/pipeline/{m}.py"
+            for m in (
+                "fixtures",
+                "fixtures_stage",
+                "gait",
+                "gait_stats",
+                "synthetic_body",
+                "skeleton",
+                "body_model",
+                "amass",
+                "smpl_fk",
+            )
         ),
         options=(
             JSON,
@@ -109,21 +117,123 @@ STAGES: tuple[Stage, ...] = (
         requires=("retarget",),
         configs=("curate.toml", "store.toml", "robot/g1.toml"),
         code=(
-            *(f"runlab/pipeline/{m}.py" for m in (
-                "curate", "curate_stage", "curation_config", "curation_commands", "curation_gait",
-                "curation_reject", "curation_mirror",
-            )),
+            *(
+                f"runlab/pipeline/{m}.py"
+                for m in (
+                    "curate",
+                    "curate_stage",
+                    "curation_config",
+                    "curation_commands",
+                    "curation_gait",
+                    "curation_reject",
+                    "curation_mirror",
+                )
+            ),
             *(f"runlab/datasets/{m}.py" for m in ("commit", "stats", "schema", "histograms")),
-        ),  # fmt: skip
+        ),
         options=(
             JSON,
             Option("--store", "clip store folder (default: <data>/store)"),
-            Option("--set", "override a curate config value, e.g. --set reject.max_speed_m_s=3.5",
-                   str, None, "append"),
-        ),  # fmt: skip
+            Option(
+                "--set",
+                "override a curate config value, e.g. --set reject.max_speed_m_s=3.5",
+                str,
+                None,
+                "append",
+            ),
+        ),
         # The retarget summary changes whenever retargeting changed the store.
         inputs=lambda ctx: [ctx.summary_path("retarget")],
         render=_lazy("runlab.pipeline.curate_stage:render"),
+    ),
+    Stage(
+        name="train-cmg",
+        help="train the conditional motion generator and its CVAE baseline (all seeds)",
+        run=_lazy("runlab.models.train_cmg_stage:run"),
+        requires=("retarget",),
+        configs=("cmg.toml", "store.toml"),
+        code=tuple(
+            f"runlab/models/{m}.py"
+            for m in (
+                "cmg",
+                "moe",
+                "baseline_vae",
+                "normalization",
+                "data",
+                "store_adapter",
+                "config",
+                "schedule",
+                "train_cmg",
+                "checkpoint",
+                "export",
+                "train_cmg_stage",
+            )
+        ),
+        options=(
+            JSON,
+            Option("--store", "clip store folder (default: <data>/store)"),
+            Option("--store-version", "store version (number, negative from latest, or tag)"),
+            Option("--config", "CMG config under assets/ or a path", str, "cmg.toml"),
+            Option(
+                "--set",
+                "override a CMG config value, e.g. --set train.epochs=4",
+                str,
+                None,
+                "append",
+            ),
+            Option("--seeds", "comma-separated seeds (default: the config's)"),
+            Option("--run-name", "run folder name (default: v<store version>-<config hash>)"),
+            Option(
+                "--resume",
+                "continue each generator from its last checkpoint",
+                None,
+                False,
+                "store_true",
+            ),
+        ),
+        inputs=lambda ctx: [ctx.summary_path("retarget")],
+        render=_lazy("runlab.models.train_cmg_stage:render"),
+    ),
+    Stage(
+        name="eval-cmg",
+        help="evaluate the trained generators (FD, L_rec, stability, gait) with plots and tables",
+        run=_lazy("runlab.models.eval_cmg_stage:run"),
+        requires=("train-cmg",),
+        configs=("cmg.toml",),
+        code=tuple(
+            f"runlab/models/{m}.py"
+            for m in (
+                "eval_cmg",
+                "metrics",
+                "gait_metrics",
+                "stability",
+                "rollout",
+                "report",
+                "plots",
+                "eval_cmg_stage",
+            )
+        ),
+        options=(
+            JSON,
+            Option("--run", "train-cmg run folder or name (default: the last train-cmg run)"),
+            Option("--store-version", "store version (default: the one the run trained on)"),
+            Option(
+                "--config",
+                "unused: the run's own config is evaluated (kept for symmetry)",
+                str,
+                None,
+            ),
+            Option(
+                "--set",
+                "override an eval value, e.g. --set eval.stability_s=30",
+                str,
+                None,
+                "append",
+            ),
+            Option("--seeds", "comma-separated seeds to evaluate (default: all trained)"),
+        ),
+        inputs=lambda ctx: [ctx.summary_path("train-cmg")],
+        render=_lazy("runlab.models.eval_cmg_stage:render"),
     ),
 )
 

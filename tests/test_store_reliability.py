@@ -24,8 +24,16 @@ JOINTS = [f"j{i}_joint" for i in range(29)]
 
 
 def specs(prefix: str, k: int, n: int, seed0: int = 0) -> list[dict]:
-    return [dict(clip_id=f"{prefix}{i:03d}", n=n, speed=0.3 + 0.1 * (i % 20), seed=seed0 + i,
-                 joint_names=JOINTS) for i in range(k)]  # fmt: skip
+    return [
+        dict(
+            clip_id=f"{prefix}{i:03d}",
+            n=n,
+            speed=0.3 + 0.1 * (i % 20),
+            seed=seed0 + i,
+            joint_names=JOINTS,
+        )
+        for i in range(k)
+    ]
 
 
 def commit(root: Path, prefix: str, k: int, n: int, seed0: int = 0, meta=None) -> int:
@@ -63,8 +71,13 @@ CHILD = textwrap.dedent(
 
 def run_child(root: Path, mode: str) -> int:
     script = CHILD.format(tests=str(Path(__file__).parent), mode=mode, root=str(root))
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
-                          timeout=120, env={**os.environ})  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ},
+    )
     return proc.returncode
 
 
@@ -104,8 +117,14 @@ def test_sigkill_mid_commit_keeps_previous_version_and_next_run_completes(tmp_pa
 
 def _writer(root: str, writer: int, commits: int) -> None:
     for i in range(commits):
-        commit(Path(root), f"w{writer}c{i}-", 2, 60, seed0=1000 * writer + 10 * i,
-               meta={"stage": "test", "writer": writer, "index": i})  # fmt: skip
+        commit(
+            Path(root),
+            f"w{writer}c{i}-",
+            2,
+            60,
+            seed0=1000 * writer + 10 * i,
+            meta={"stage": "test", "writer": writer, "index": i},
+        )
 
 
 def test_four_concurrent_writers_lose_no_commit(tmp_path):
@@ -141,7 +160,7 @@ def test_a_corrupted_data_file_is_detected_by_its_hash(tmp_path):
     store.frames(0)  # verified once and cached for this process
     victim = next((root / "frames").glob("*.parquet"))
     st = _flip_byte(victim)
-    with pytest.raises(IntegrityError, match="sha256 .* does not match the recorded"):
+    with pytest.raises(IntegrityError, match=r"sha256 .* does not match the recorded"):
         ClipStore(root).frames(0)
     # Bit rot that keeps size and mtime escapes this process's read cache, never `verify`.
     os.utime(victim, ns=(st.st_atime_ns, st.st_mtime_ns))

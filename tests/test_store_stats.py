@@ -21,8 +21,10 @@ JOINTS = [f"j{i}_joint" for i in range(29)]
 
 def test_chan_merge_equals_the_global_computation():
     rng = np.random.default_rng(0)
-    parts = [rng.normal(loc=rng.normal(size=5) * 10, scale=rng.uniform(0.1, 5), size=(n, 5))
-             for n in (1, 2, 17, 300, 4000, 3)]  # fmt: skip
+    parts = [
+        rng.normal(loc=rng.normal(size=5) * 10, scale=rng.uniform(0.1, 5), size=(n, 5))
+        for n in (1, 2, 17, 300, 4000, 3)
+    ]
     merged = merge_all((Moments.of(p) for p in parts), 5)
     whole = np.concatenate(parts)
     assert merged.count == whole.shape[0]
@@ -45,8 +47,17 @@ def test_histogram_counts_keep_out_of_range_values():
 @pytest.fixture(scope="module")
 def store(tmp_path_factory) -> ClipStore:
     s = ClipStore(tmp_path_factory.mktemp("stats") / "store")
-    specs = [dict(clip_id=f"c{i}", n=80 + 13 * i, speed=0.2 * i, yaw_rate=0.1 * (i - 3),
-                  seed=i, joint_names=JOINTS) for i in range(8)]  # fmt: skip
+    specs = [
+        dict(
+            clip_id=f"c{i}",
+            n=80 + 13 * i,
+            speed=0.2 * i,
+            yaw_rate=0.1 * (i - 3),
+            seed=i,
+            joint_names=JOINTS,
+        )
+        for i in range(8)
+    ]
     frames, clips = synthetic_batch(specs)
     s.commit(frames, clips, [], {"stage": "test"})
     return s
@@ -60,11 +71,16 @@ def test_version_rows_are_exact_merges_of_clip_rows(store):
     merged = merge_moments(clip_rows)
     np.testing.assert_allclose(row["feature_mean"], merged.mean, rtol=1e-12)
     arrays = read_arrays(store, 0, accepted_only=False)
-    features = np.concatenate([arrays.columns[c] for c in ("joint_pos", "joint_vel", "command")],
-                              axis=1).astype(np.float64)  # fmt: skip
+    features = np.concatenate(
+        [arrays.columns[c] for c in ("joint_pos", "joint_vel", "command")], axis=1
+    ).astype(np.float64)
     np.testing.assert_allclose(row["feature_mean"], features.mean(axis=0), rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(row["feature_m2"]) / row["feature_count"],
-                               features.var(axis=0), rtol=1e-9, atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        np.asarray(row["feature_m2"]) / row["feature_count"],
+        features.var(axis=0),
+        rtol=1e-9,
+        atol=1e-12,
+    )
     cfg = load_store_config()
     cmd = arrays.columns["command"].astype(np.float64)
     assert row["hist_vx"] == cfg.bins["vx"].counts(cmd[:, 0]).tolist()
@@ -78,13 +94,16 @@ def test_split_moments_merge_exactly(store):
     from runlab.datasets.splits import splits_of
 
     keep = splits_of(arrays.clips) == "train"
-    rows = np.concatenate([np.arange(arrays.offsets[i], arrays.offsets[i + 1])
-                           for i in np.flatnonzero(keep)])  # fmt: skip
-    features = np.concatenate([arrays.columns[c][rows] for c in ("joint_pos", "joint_vel",
-                                                                   "command")], axis=1)  # fmt: skip
+    rows = np.concatenate(
+        [np.arange(arrays.offsets[i], arrays.offsets[i + 1]) for i in np.flatnonzero(keep)]
+    )
+    features = np.concatenate(
+        [arrays.columns[c][rows] for c in ("joint_pos", "joint_vel", "command")], axis=1
+    )
     assert train.count == rows.size
-    np.testing.assert_allclose(train.mean, features.astype(np.float64).mean(axis=0), rtol=1e-9,
-                               atol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        train.mean, features.astype(np.float64).mean(axis=0), rtol=1e-9, atol=1e-12
+    )
     assert len(queries.names_of_features(store)) == train.mean.size == 61
 
 
@@ -98,8 +117,9 @@ def test_other_bins_are_refused_not_mixed(store):
 
 def test_a_bins_change_refreshes_clip_stats_on_the_next_commit(tmp_path):
     s = ClipStore(tmp_path / "store")
-    frames, clips = synthetic_batch([dict(clip_id=f"c{i}", n=60, seed=i, joint_names=JOINTS)
-                                     for i in range(3)])  # fmt: skip
+    frames, clips = synthetic_batch(
+        [dict(clip_id=f"c{i}", n=60, seed=i, joint_names=JOINTS) for i in range(3)]
+    )
     s.commit(frames, clips, [], {})
     raw = dict(load_store_config().raw)
     raw["histogram"] = {**raw["histogram"], "speed": {"lo": 0.0, "hi": 2.0, "bins": 8}}

@@ -19,8 +19,16 @@ JOINTS = [f"j{i}_joint" for i in range(29)]
 
 
 def specs(prefix: str, k: int, n: int = 120, seed0: int = 0) -> list[dict]:
-    return [dict(clip_id=f"{prefix}{i}", n=n + 7 * i, speed=0.5 + 0.4 * i, seed=seed0 + i,
-                 joint_names=JOINTS) for i in range(k)]  # fmt: skip
+    return [
+        dict(
+            clip_id=f"{prefix}{i}",
+            n=n + 7 * i,
+            speed=0.5 + 0.4 * i,
+            seed=seed0 + i,
+            joint_names=JOINTS,
+        )
+        for i in range(k)
+    ]
 
 
 def _commit(store: ClipStore, prefix: str, k: int, seed0: int = 0, replaced=(), meta=None) -> int:
@@ -48,11 +56,23 @@ def test_version_zero_reads_back_bit_identical_after_later_commits(store):
 
 
 def test_commit_metadata_records_lineage(store):
-    _commit(store, "a", 2, meta={"stage": "retarget", "config_hash": "x" * 64,
-                                 "input_sha256": {"a0": "1" * 64}})  # fmt: skip
+    _commit(
+        store,
+        "a",
+        2,
+        meta={"stage": "retarget", "config_hash": "x" * 64, "input_sha256": {"a0": "1" * 64}},
+    )
     meta = store.version_info(0).metadata
-    for key in ("runlab_version", "git_commit", "frames_version", "stats_version",
-                "content_hash", "store_counts", "manifest", "files"):  # fmt: skip
+    for key in (
+        "runlab_version",
+        "git_commit",
+        "frames_version",
+        "stats_version",
+        "content_hash",
+        "store_counts",
+        "manifest",
+        "files",
+    ):
         assert key in meta, key
     assert meta["config_hash"] == "x" * 64
     assert meta["input_sha256"] == {"a0": "1" * 64}
@@ -129,8 +149,12 @@ def test_commit_refuses_rows_that_break_the_contract(store):
     with pytest.raises(DataContractError, match="without gaps"):
         store.commit(gap, clips_table([row]), [], {})
     with pytest.raises(DataContractError, match="n_frames is 50 but 40"):
-        store.commit(frames_table("a", {k: v[:40] for k, v in cols.items()}, 50.0),
-                     clips_table([row]), [], {})  # fmt: skip
+        store.commit(
+            frames_table("a", {k: v[:40] for k, v in cols.items()}, 50.0),
+            clips_table([row]),
+            [],
+            {},
+        )
     # Nothing was committed and no data file was left behind.
     assert not store.exists()
     assert list((store.root / "frames").glob("*.parquet")) == []
@@ -153,8 +177,12 @@ def test_diff_explains_added_removed_and_changed(store):
         row["retarget_config_hash"] = "d" * 64  # a0, a1: new data under a new config
         frames.append(frames_table(row["clip_id"], cols, 50.0))
         rows.append(row)
-    store.commit(pa.concat_tables(frames), clips_table(rows), ["a2"],
-                 {"stage": "retarget", "config_hash": "d" * 64})  # fmt: skip
+    store.commit(
+        pa.concat_tables(frames),
+        clips_table(rows),
+        ["a2"],
+        {"stage": "retarget", "config_hash": "d" * 64},
+    )
     d = diff_versions(store, 0, 1)
     assert d["added"] == ["z"] and d["removed"] == ["a2"]
     assert [c["clip_id"] for c in d["changed"]] == ["a0", "a1"]

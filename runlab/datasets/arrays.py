@@ -82,11 +82,19 @@ class FrameArrays:
         s, e = int(self.offsets[i]), int(self.offsets[i + 1])
         return {name: values[s:e] for name, values in self.columns.items()}
 
-    def torch(self, name: str):
-        """A column as a torch tensor sharing this array's memory."""
+    def torch(self, name: str, copy: bool = False):
+        """A column as a torch tensor. Without ``copy`` it shares Arrow's read-only memory (no
+        copy; never write to it in place)."""
+        import warnings
+
         import torch
 
-        return torch.from_numpy(self.columns[name])
+        values = self.columns[name]
+        if copy:
+            return torch.from_numpy(values.copy())
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="The given NumPy array is not writable")
+            return torch.from_numpy(values)
 
 
 def _names(store: ClipStore) -> dict[str, list[str]]:
@@ -95,16 +103,21 @@ def _names(store: ClipStore) -> dict[str, list[str]]:
 
 
 def select_clips(
-    clips: pa.Table, *, accepted_only: bool, include_mirrors: bool,
+    clips: pa.Table,
+    *,
+    accepted_only: bool,
+    include_mirrors: bool,
     clip_ids: Iterable[str] | None = None,
-) -> pa.Table:  # fmt: skip
+) -> pa.Table:
     mask = pc.and_(pc.equal(clips["status"], "ok"), pc.is_valid(clips["frames_sha256"]))
     if accepted_only:
         mask = pc.and_(mask, clips["accepted"])
     if not include_mirrors:
         mask = pc.and_(mask, pc.invert(clips["mirror"]))
     if clip_ids is not None:
-        mask = pc.and_(mask, pc.is_in(clips["clip_id"], pa.array(sorted(set(clip_ids)), pa.string())))
+        mask = pc.and_(
+            mask, pc.is_in(clips["clip_id"], pa.array(sorted(set(clip_ids)), pa.string()))
+        )
     return clips.filter(mask)
 
 
@@ -139,8 +152,9 @@ def read_arrays(
     v = store.resolve(version)
     clips = store.clips(v)
     usable = select_clips(clips, accepted_only=False, include_mirrors=True)
-    chosen = select_clips(clips, accepted_only=accepted_only, include_mirrors=include_mirrors,
-                          clip_ids=clip_ids)  # fmt: skip
+    chosen = select_clips(
+        clips, accepted_only=accepted_only, include_mirrors=include_mirrors, clip_ids=clip_ids
+    )
     everything = chosen.num_rows == usable.num_rows
     wanted = None if everything else chosen["clip_id"].to_pylist()
     table = store.frames(v, columns=["clip_id", "frame", *columns], clip_ids=wanted)

@@ -14,17 +14,32 @@ def _short(value: Any, n: int = 12) -> str:
 
 def versions(rows: list[dict[str, Any]], store: str):
     table = Table(title=f"clip store {store}")
-    for col in ("ver", "created (UTC)", "stage", "clips", "acc.", "mirr.", "frames", "config",
-                "tags"):  # fmt: skip
+    for col in (
+        "ver",
+        "created (UTC)",
+        "stage",
+        "clips",
+        "acc.",
+        "mirr.",
+        "frames",
+        "config",
+        "tags",
+    ):
         left = col in ("created (UTC)", "stage", "config", "tags")
         table.add_column(col, justify="left" if left else "right", no_wrap=col != "tags")
     for r in rows:
         c = r["counts"]
-        table.add_row(str(r["version"]), r["created_at"][5:16].replace("T", " "),
-                      str(r["stage"] or "-"), str(c.get("clips", "-")),
-                      str(c.get("accepted", "-")), str(c.get("mirrored", "-")),
-                      str(c.get("frames", "-")), _short(r["config_hash"], 8),
-                      ", ".join(r["tags"]))  # fmt: skip
+        table.add_row(
+            str(r["version"]),
+            r["created_at"][5:16].replace("T", " "),
+            str(r["stage"] or "-"),
+            str(c.get("clips", "-")),
+            str(c.get("accepted", "-")),
+            str(c.get("mirrored", "-")),
+            str(c.get("frames", "-")),
+            _short(r["config_hash"], 8),
+            ", ".join(r["tags"]),
+        )
     return table
 
 
@@ -41,20 +56,26 @@ def show(s: dict[str, Any]):
     for col in ("class", "mirrored", "clips", "seconds"):
         classes.add_column(col)
     for c in s["classes"]:
-        classes.add_row(str(c["motion_class"]), "yes" if c["mirror"] else "no", str(c["clips"]),
-                        f"{c['seconds'] or 0:.1f}")  # fmt: skip
+        classes.add_row(
+            str(c["motion_class"]),
+            "yes" if c["mirror"] else "no",
+            str(c["clips"]),
+            f"{c['seconds'] or 0:.1f}",
+        )
     quality = Table(title="quality of accepted original clips (mean / p95 / max)")
     for col in ("metric", "n", "mean", "p95", "max"):
         quality.add_column(col)
     for name, q in s["quality"]["accepted"].items():
-        quality.add_row(name, str(q["n"]), f"{q['mean']:.4g}", f"{q['p95']:.4g}",
-                        f"{q['max']:.4g}")  # fmt: skip
+        quality.add_row(name, str(q["n"]), f"{q['mean']:.4g}", f"{q['p95']:.4g}", f"{q['max']:.4g}")
     parts: list[Any] = [head, classes, quality]
     if s["reject_reasons"]:
-        parts.append("rejection reasons: " + ", ".join(f"{k} ×{v}" for k, v in
-                                                        s["reject_reasons"].items()))  # fmt: skip
+        parts.append(
+            "rejection reasons: " + ", ".join(f"{k} ×{v}" for k, v in s["reject_reasons"].items())
+        )
     for r in s["rejected"][:20]:
-        parts.append(f"  [yellow]rejected[/yellow] {r['clip_id']}: {'; '.join(r['reject_reasons'])}")
+        parts.append(
+            f"  [yellow]rejected[/yellow] {r['clip_id']}: {'; '.join(r['reject_reasons'])}"
+        )
     for f in s["failed"][:10]:
         parts.append(f"  [red]failed[/red] {f['clip_id']}: {f['error']}")
     return Group(*parts)
@@ -79,11 +100,17 @@ def histogram(h: dict[str, Any], width: int = 40):
         counts = hist["counts"]
         edges = hist["edges"]
         top = max(counts) if counts and max(counts) > 0 else 1
-        table = Table(title=f"{name} (n={hist['total']}, {hist['underflow']} below, "
-                            f"{hist['overflow']} above)", show_header=False, box=None)  # fmt: skip
+        table = Table(
+            title=f"{name} (n={hist['total']}, {hist['underflow']} below, "
+            f"{hist['overflow']} above)",
+            show_header=False,
+            box=None,
+        )
         for lo, hi, c in zip(edges[:-1], edges[1:], counts, strict=True):
             if c:
-                table.add_row(f"[{lo:6.2f}, {hi:6.2f})", "█" * max(1, round(width * c / top)), str(c))
+                table.add_row(
+                    f"[{lo:6.2f}, {hi:6.2f})", "█" * max(1, round(width * c / top)), str(c)
+                )
         parts.append(table)
     if h.get("png"):
         parts.append(f"PNG written to {h['png']}")
@@ -95,6 +122,35 @@ def verify(v: dict[str, Any]):
     parts: list[Any] = [f"verify {status}: {v['files_checked']} files of versions {v['versions']}"]
     parts += [f"  [red]{f}[/red]" for f in v["failures"]]
     for table, files in v["untracked"].items():
-        parts.append(f"  [dim]{table}: {len(files)} untracked file(s) (debris of killed writers; "
-                     "safe to delete)[/dim]")  # fmt: skip
+        parts.append(
+            f"  [dim]{table}: {len(files)} untracked file(s) (debris of killed writers; "
+            "safe to delete)[/dim]"
+        )
     return Group(*parts)
+
+
+def sampler(r: dict[str, Any]):
+    table = Table(
+        title=f"speed-balanced sampling: version {r['version']}, split {r['split']}, "
+        f"{r['windows']} windows, {r['n_draws']} draws"
+    )
+    for col in ("speed bin (m/s)", "windows", "weight", "expected", "sampled"):
+        table.add_column(col, justify="right")
+    for label, n, w, e, got in zip(
+        r["bins"],
+        r["item_counts"],
+        r["bin_weights"],
+        r["expected_counts"],
+        r["sampled_counts"],
+        strict=True,
+    ):
+        if n:
+            table.add_row(label, str(n), f"{w:.2f}", f"{e:.0f}", str(got))
+    return Group(
+        table,
+        (
+            f"rarest / commonest bin: {r['ratio_before']:.4f} before → "
+            f"{r['ratio_after_sampled']:.4f} sampled ({r['ratio_after_expected']:.4f} expected; "
+            f"alpha {r['alpha']:g}, weight cap {r['max_weight_ratio']:g}×)"
+        ),
+    )

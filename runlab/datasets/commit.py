@@ -24,13 +24,23 @@ from runlab.datasets.files import DataFile, write_files
 from runlab.datasets.hashing import clip_hashes, version_hash
 from runlab.datasets.replace import replace_rows
 from runlab.datasets.schema import (
-    CLIPS_SCHEMA, STATS_SCHEMA, TABLE_KEYS, field_names, named_frames_schema,
-)  # fmt: skip
+    CLIPS_SCHEMA,
+    STATS_SCHEMA,
+    TABLE_KEYS,
+    field_names,
+    named_frames_schema,
+)
 from runlab.datasets.stats import (
-    FEATURE_COLUMNS, ClipStatsInput, clip_row, clip_rows_of, rows_table, version_rows,
-)  # fmt: skip
+    FEATURE_COLUMNS,
+    ClipStatsInput,
+    clip_row,
+    clip_rows_of,
+    rows_table,
+    version_rows,
+)
 from runlab.datasets.store import ClipStore, StoreVersion, git_commit, git_dirty
 from runlab.datasets.validate import check_frames, conform, frame_widths
+
 
 def _default_names(new_clips: pa.Table) -> tuple[list[str], list[str]]:
     joint = next((j for j in new_clips["joint_names"].to_pylist() if j), None)
@@ -74,8 +84,9 @@ class _Frames:
             yield table
 
 
-def clip_stats_rows(table: pa.Table, ids: list[str], offsets: np.ndarray,
-                    widths: dict[str, int], config) -> list[dict[str, object]]:  # fmt: skip
+def clip_stats_rows(
+    table: pa.Table, ids: list[str], offsets: np.ndarray, widths: dict[str, int], config
+) -> list[dict[str, object]]:
     mats = {c: _matrix(table, c, widths[c]) for c in FEATURE_COLUMNS}
     features = np.concatenate([mats[c] for c in FEATURE_COLUMNS], axis=1)
     rows = []
@@ -98,8 +109,11 @@ class _Commit:
     def _base_version(self, table: str) -> int | None:
         if self.base is None:
             return None
-        v = {"frames": self.base.frames_version, "stats": self.base.stats_version,
-             "clips": self.base.version}[table]  # fmt: skip
+        v = {
+            "frames": self.base.frames_version,
+            "stats": self.base.stats_version,
+            "clips": self.base.version,
+        }[table]
         return v if v >= 0 else None
 
     def _write(self, table: str, batches: Iterable[pa.Table]) -> list[DataFile]:
@@ -113,8 +127,14 @@ class _Commit:
             if table not in committed:
                 (Path(self.store.uri(table)) / f.path).unlink(missing_ok=True)
 
-    def commit_table(self, table: str, schema: pa.Schema, drop: set[str],
-                     new_files: list[DataFile], metadata: dict[str, Any]) -> int:  # fmt: skip
+    def commit_table(
+        self,
+        table: str,
+        schema: pa.Schema,
+        drop: set[str],
+        new_files: list[DataFile],
+        metadata: dict[str, Any],
+    ) -> int:
         uri = self.store.uri(table)
         base_v = self._base_version(table)
         base_files = delta_log.active_files(uri, base_v)
@@ -126,14 +146,21 @@ class _Commit:
 
         def plan(latest: int | None) -> delta_log.Transaction:
             latest_files = delta_log.active_files(uri, latest)
-            removes = [latest_files[p].remove_action() for p in sorted(latest_files)
-                       if p not in target]  # fmt: skip
-            readds = [base_files[p].add_action() for p in sorted(base_files)
-                      if p in target and p not in latest_files]  # fmt: skip
+            removes = [
+                latest_files[p].remove_action() for p in sorted(latest_files) if p not in target
+            ]
+            readds = [
+                base_files[p].add_action()
+                for p in sorted(base_files)
+                if p in target and p not in latest_files
+            ]
             start = -1 if base_v is None else base_v
             rolled_back = list(range(start + 1, latest + 1)) if latest is not None else []
-            meta = {**metadata, "store_version": self.version,
-                    "files": {f.path: f.sha256 for f in added}}  # fmt: skip
+            meta = {
+                **metadata,
+                "store_version": self.version,
+                "files": {f.path: f.sha256 for f in added},
+            }
             if rolled_back:
                 meta["rolled_back"] = rolled_back
             return delta_log.Transaction([f.add_action() for f in added] + readds, removes, meta)
@@ -143,8 +170,10 @@ class _Commit:
             probe = plan(latest)
             if not probe.adds and not probe.removes:
                 return latest  # the table already holds exactly the target state
-        config = {"delta.logRetentionDuration": self.config.log_retention,
-                  "delta.deletedFileRetentionDuration": self.config.deleted_file_retention}
+        config = {
+            "delta.logRetentionDuration": self.config.log_retention,
+            "delta.deletedFileRetentionDuration": self.config.deleted_file_retention,
+        }
         return delta_log.commit(uri, schema, plan, self.config.retry, configuration=config)
 
 
@@ -176,12 +205,17 @@ def _fill_clips(new_clips: pa.Table, frames: _Frames) -> pa.Table:
         if have is not None and n is not None and n != have:
             raise DataContractError(f"clip {cid!r}: n_frames is {n} but {have} frames were given")
     hashes = pa.array([frames.hashes.get(c) for c in ids], pa.string())
-    n_frames = pa.array([frames.rows.get(c, n) for c, n in zip(ids, counts, strict=True)],
-                        pa.int32())  # fmt: skip
-    out = new_clips.set_column(new_clips.schema.get_field_index("frames_sha256"),
-                               CLIPS_SCHEMA.field("frames_sha256"), hashes)  # fmt: skip
-    return out.set_column(out.schema.get_field_index("n_frames"), CLIPS_SCHEMA.field("n_frames"),
-                          n_frames)  # fmt: skip
+    n_frames = pa.array(
+        [frames.rows.get(c, n) for c, n in zip(ids, counts, strict=True)], pa.int32()
+    )
+    out = new_clips.set_column(
+        new_clips.schema.get_field_index("frames_sha256"),
+        CLIPS_SCHEMA.field("frames_sha256"),
+        hashes,
+    )
+    return out.set_column(
+        out.schema.get_field_index("n_frames"), CLIPS_SCHEMA.field("n_frames"), n_frames
+    )
 
 
 def _without(table: pa.Table, drop: set[str]) -> pa.Table:
@@ -196,26 +230,36 @@ def store_counts(clips: pa.Table) -> dict[str, Any]:
     ok = [r for r in rows if r["status"] == "ok"]
     classes: dict[str, int] = {}
     for r in ok:
-        classes[r["motion_class"] or "unclassified"] = classes.get(r["motion_class"] or
-                                                                   "unclassified", 0) + 1  # fmt: skip
+        classes[r["motion_class"] or "unclassified"] = (
+            classes.get(r["motion_class"] or "unclassified", 0) + 1
+        )
     return {
-        "clips": len(rows), "ok": len(ok), "failed": len(rows) - len(ok),
+        "clips": len(rows),
+        "ok": len(ok),
+        "failed": len(rows) - len(ok),
         "accepted": sum(bool(r["accepted"]) for r in ok),
         "rejected": sum(not r["accepted"] for r in ok),
         "mirrored": sum(bool(r["mirror"]) for r in ok),
         "frames": int(sum(r["n_frames"] or 0 for r in ok)),
         "classes": dict(sorted(classes.items())),
-    }  # fmt: skip
+    }
 
 
-def _stale_stats(clips_after: pa.Table, clip_stats: pa.Table, bins_hash: str,
-                 exclude: set[str]) -> list[str]:  # fmt: skip
+def _stale_stats(
+    clips_after: pa.Table, clip_stats: pa.Table, bins_hash: str, exclude: set[str]
+) -> list[str]:
     """Clips of the new version whose stats row is missing or binned differently."""
-    have = dict(zip(clip_stats["clip_id"].to_pylist(), clip_stats["bins_hash"].to_pylist(),
-                    strict=True))  # fmt: skip
+    have = dict(
+        zip(clip_stats["clip_id"].to_pylist(), clip_stats["bins_hash"].to_pylist(), strict=True)
+    )
     rows = clips_after.select(["clip_id", "frames_sha256"]).to_pylist()
-    return sorted(r["clip_id"] for r in rows if r["frames_sha256"] and r["clip_id"] not in exclude
-                  and have.get(r["clip_id"]) != bins_hash)  # fmt: skip
+    return sorted(
+        r["clip_id"]
+        for r in rows
+        if r["frames_sha256"]
+        and r["clip_id"] not in exclude
+        and have.get(r["clip_id"]) != bins_hash
+    )
 
 
 def commit_version(
@@ -245,8 +289,15 @@ def commit_version(
             raise
 
 
-def _run(job: _Commit, store: ClipStore, batches: Iterable[pa.Table], new_clips: pa.Table,
-         ids: set[str], drop: set[str], committed: set[str]) -> int:  # fmt: skip
+def _run(
+    job: _Commit,
+    store: ClipStore,
+    batches: Iterable[pa.Table],
+    new_clips: pa.Table,
+    ids: set[str],
+    drop: set[str],
+    committed: set[str],
+) -> int:
     cfg = store.config
     schema = _frames_schema(store, new_clips)
     frames = _Frames(schema, frame_widths(_body_width(schema)), ids, cfg)
@@ -254,8 +305,9 @@ def _run(job: _Commit, store: ClipStore, batches: Iterable[pa.Table], new_clips:
     new_clips = _fill_clips(new_clips, frames)
 
     base_clips = store.clips(job.base.version) if job.base else CLIPS_SCHEMA.empty_table()
-    clips_after = pa.concat_tables([conform(_without(base_clips, drop), CLIPS_SCHEMA, "clips"),
-                                    new_clips])  # fmt: skip
+    clips_after = pa.concat_tables(
+        [conform(_without(base_clips, drop), CLIPS_SCHEMA, "clips"), new_clips]
+    )
     common = {"runlab_version": runlab.__version__, "base_version": job.base and job.base.version}
     frames_v = job.commit_table("frames", schema, drop, frame_files, common)
     committed.add("frames")
@@ -268,31 +320,45 @@ def _run(job: _Commit, store: ClipStore, batches: Iterable[pa.Table], new_clips:
         stats_rows += _recompute_stats(store, job, stale, schema)
         kept = _without(kept, set(stale))
     clip_stats = pa.concat_tables([kept, rows_table(stats_rows)])
-    stats_files = job._write("stats", [rows_table(
-        stats_rows + version_rows(clip_stats, clips_after, job.version, cfg))])  # fmt: skip
-    stats_v = job.commit_table("stats", STATS_SCHEMA, drop | set(stale), stats_files,
-                               {**common, "refreshed_stats": stale})  # fmt: skip
+    stats_files = job._write(
+        "stats", [rows_table(stats_rows + version_rows(clip_stats, clips_after, job.version, cfg))]
+    )
+    stats_v = job.commit_table(
+        "stats", STATS_SCHEMA, drop | set(stale), stats_files, {**common, "refreshed_stats": stale}
+    )
     committed.add("stats")
 
     clip_files = job._write("clips", [new_clips])
     meta = {
-        **job.metadata, **common,
-        "frames_version": frames_v, "stats_version": stats_v,
-        "git_commit": git_commit(), "git_dirty": git_dirty(),
-        "content_hash": version_hash(zip(clips_after["clip_id"].to_pylist(),
-                                         clips_after["frames_sha256"].to_pylist(), strict=True)),
+        **job.metadata,
+        **common,
+        "frames_version": frames_v,
+        "stats_version": stats_v,
+        "git_commit": git_commit(),
+        "git_dirty": git_dirty(),
+        "content_hash": version_hash(
+            zip(
+                clips_after["clip_id"].to_pylist(),
+                clips_after["frames_sha256"].to_pylist(),
+                strict=True,
+            )
+        ),
         "store_counts": store_counts(clips_after),
-        "replaced": sorted(drop - ids), "added_or_replaced": sorted(ids),
-        "manifest": {"frames": {f.path: f.sha256 for f in frame_files},
-                     "stats": {f.path: f.sha256 for f in stats_files}},
-    }  # fmt: skip
+        "replaced": sorted(drop - ids),
+        "added_or_replaced": sorted(ids),
+        "manifest": {
+            "frames": {f.path: f.sha256 for f in frame_files},
+            "stats": {f.path: f.sha256 for f in stats_files},
+        },
+    }
     version = job.commit_table("clips", CLIPS_SCHEMA, drop, clip_files, meta)
     committed.add("clips")
     return version
 
 
-def _recompute_stats(store: ClipStore, job: _Commit, clip_ids: list[str],
-                     schema: pa.Schema) -> list[dict[str, object]]:  # fmt: skip
+def _recompute_stats(
+    store: ClipStore, job: _Commit, clip_ids: list[str], schema: pa.Schema
+) -> list[dict[str, object]]:
     """Stats rows of kept clips whose rows are missing or use other bins (read their frames)."""
     from runlab.datasets.hashing import clip_boundaries, sort_frames
 

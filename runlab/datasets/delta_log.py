@@ -66,20 +66,29 @@ def _stats_json(row: Mapping[str, Any]) -> str:
     mins = {k[4:]: v for k, v in row.items() if k.startswith("min.") and v is not None}
     maxs = {k[4:]: v for k, v in row.items() if k.startswith("max.") and v is not None}
     nulls = {k[11:]: v for k, v in row.items() if k.startswith("null_count.") and v is not None}
-    out = {"numRecords": row["num_records"], "minValues": mins, "maxValues": maxs,
-           "nullCount": nulls}  # fmt: skip
+    out = {
+        "numRecords": row["num_records"],
+        "minValues": mins,
+        "maxValues": maxs,
+        "nullCount": nulls,
+    }
     return json.dumps(out, sort_keys=True, default=str)
 
 
-def active_files(uri: str | Path, version: int | None) -> dict[str, ActiveFile]:
-    """The data files of ``uri`` at ``version`` (empty when the table or version is absent)."""
-    if version is None or version < 0 or not is_table(uri):
-        return {}
-    table = DeltaTable(str(uri), version=version)
+def active_files(
+    uri: str | Path, version: int | None, table: DeltaTable | None = None
+) -> dict[str, ActiveFile]:
+    """The data files of ``uri`` at ``version`` (empty when the table or version is absent);
+    ``table`` is that version already loaded, if the caller has it."""
+    if table is None:
+        if version is None or version < 0 or not is_table(uri):
+            return {}
+        table = DeltaTable(str(uri), version=version)
     rows = pa.table(table.get_add_actions(flatten=True)).to_pylist()
     return {
-        r["path"]: ActiveFile(r["path"], int(r["size_bytes"]), int(r["modification_time"]),
-                              _stats_json(r))  # fmt: skip
+        r["path"]: ActiveFile(
+            r["path"], int(r["size_bytes"]), int(r["modification_time"]), _stats_json(r)
+        )
         for r in rows
     }
 
@@ -169,15 +178,21 @@ def commit(
         try:
             if latest is None:
                 create_table_with_add_actions(
-                    uri, DeltaSchema.from_arrow(schema), tx.adds, mode="error",
-                    configuration=dict(configuration or {}), commit_properties=props,
-                )  # fmt: skip
+                    uri,
+                    DeltaSchema.from_arrow(schema),
+                    tx.adds,
+                    mode="error",
+                    configuration=dict(configuration or {}),
+                    commit_properties=props,
+                )
             else:
                 table = DeltaTable(uri)
                 table.create_write_transaction(
-                    [*tx.adds, *tx.removes], mode="append", schema=table.schema(),
+                    [*tx.adds, *tx.removes],
+                    mode="append",
+                    schema=table.schema(),
                     commit_properties=props,
-                )  # fmt: skip
+                )
             return _find_commit(uri, commit_id, latest)
         except (CommitFailedError, DeltaError) as exc:
             if not _retryable(exc) and not (latest is None and is_table(uri)):

@@ -32,8 +32,11 @@ def flat_config(config: Any, prefix: str = "") -> dict[str, Any]:
 
 def config_changes(a: Any, b: Any) -> dict[str, list[Any]]:
     fa, fb = flat_config(a or {}), flat_config(b or {})
-    return {k: [fa.get(k), fb.get(k)] for k in sorted(set(fa) | set(fb))
-            if not _same(fa.get(k), fb.get(k))}  # fmt: skip
+    return {
+        k: [fa.get(k), fb.get(k)]
+        for k in sorted(set(fa) | set(fb))
+        if not _same(fa.get(k), fb.get(k))
+    }
 
 
 def diff_versions(store: ClipStore, a: int | str, b: int | str) -> dict[str, Any]:
@@ -47,25 +50,34 @@ def diff_versions(store: ClipStore, a: int | str, b: int | str) -> dict[str, Any
     reasons: Counter[str] = Counter()
     for cid in sorted(set(rows_a) & set(rows_b)):
         ra, rb = rows_a[cid], rows_b[cid]
-        fields = {k: [ra.get(k), rb.get(k)] for k in sorted(set(ra) | set(rb))
-                  if k not in IGNORED and not _same(ra.get(k), rb.get(k))}  # fmt: skip
+        fields = {
+            k: [ra.get(k), rb.get(k)]
+            for k in sorted(set(ra) | set(rb))
+            if k not in IGNORED and not _same(ra.get(k), rb.get(k))
+        }
         if fields:
             if "frames_sha256" in fields:
                 fields["frames"] = fields.pop("frames_sha256")
             reasons.update(fields.keys())
             changed.append({"clip_id": cid, "fields": fields})
-    meta = {k: [ia.metadata.get(k), ib.metadata.get(k)] for k in METADATA_KEYS
-            if ia.metadata.get(k) != ib.metadata.get(k)}  # fmt: skip
+    meta = {
+        k: [ia.metadata.get(k), ib.metadata.get(k)]
+        for k in METADATA_KEYS
+        if ia.metadata.get(k) != ib.metadata.get(k)
+    }
     cfg = config_changes(ia.metadata.get("config"), ib.metadata.get("config"))
     result = {
-        "a": va, "b": vb,
+        "a": va,
+        "b": vb,
         "metadata": meta,
         "config_changes": cfg,
-        "added": added, "removed": removed, "changed": changed,
+        "added": added,
+        "removed": removed,
+        "changed": changed,
         "unchanged": len(set(rows_a) & set(rows_b)) - len(changed),
         "change_counts": dict(sorted(reasons.items())),
         "counts": {"a": ia.metadata.get("store_counts"), "b": ib.metadata.get("store_counts")},
-    }  # fmt: skip
+    }
     result["explanation"] = explain(result, rows_a, rows_b, ib.metadata)
     return result
 
@@ -81,8 +93,10 @@ def explain(d: dict[str, Any], rows_a: dict, rows_b: dict, meta_b: dict[str, Any
     if d["metadata"] or d["config_changes"]:
         stage = meta_b.get("stage", "?")
         base = meta_b.get("base_version")
-        lines.append(f"version {b} was written by stage {stage!r}"
-                     + (f" on top of version {base}" if base is not None else ""))  # fmt: skip
+        lines.append(
+            f"version {b} was written by stage {stage!r}"
+            + (f" on top of version {base}" if base is not None else "")
+        )
     for key, (x, y) in d["metadata"].items():
         if key in ("config_hash", "content_hash", "git_commit"):
             x, y = (str(x)[:12] if x else x), (str(y)[:12] if y else y)
@@ -94,7 +108,9 @@ def explain(d: dict[str, Any], rows_a: dict, rows_b: dict, meta_b: dict[str, Any
         lines.append(f"+{len(d['added'])} clips added" + (f" ({m} mirrored copies)" if m else ""))
     if d["removed"]:
         m = _mirrors(d["removed"], rows_a)
-        lines.append(f"-{len(d['removed'])} clips removed" + (f" ({m} mirrored copies)" if m else ""))
+        lines.append(
+            f"-{len(d['removed'])} clips removed" + (f" ({m} mirrored copies)" if m else "")
+        )
     if d["changed"]:
         parts = ", ".join(f"{k} {n}" for k, n in d["change_counts"].items())
         lines.append(f"~{len(d['changed'])} clips changed ({parts})")

@@ -42,9 +42,14 @@ def export_clips(
     if fmt not in FORMATS:
         raise StoreError(f"unknown export format {fmt!r}; known: {', '.join(FORMATS)}")
     out = Path(out_dir)
-    arrays = read_arrays(store, version, ("root_pos", "root_quat", "joint_pos"),
-                         accepted_only=accepted_only, include_mirrors=include_mirrors,
-                         clip_ids=clip_ids)  # fmt: skip
+    arrays = read_arrays(
+        store,
+        version,
+        ("root_pos", "root_quat", "joint_pos"),
+        accepted_only=accepted_only,
+        include_mirrors=include_mirrors,
+        clip_ids=clip_ids,
+    )
     if clip_ids is not None:
         missing = sorted(set(clip_ids) - set(arrays.clip_ids))
         if missing:
@@ -56,27 +61,40 @@ def export_clips(
         row = rows[cid]
         cols = arrays.clip(i)
         motion = RobotMotion(
-            source=Path(row["source_file"]), source_format=row["source_format"],
-            fps=float(row["fps"]), root_pos=cols["root_pos"].astype(np.float64),
+            source=Path(row["source_file"]),
+            source_format=row["source_format"],
+            fps=float(row["fps"]),
+            root_pos=cols["root_pos"].astype(np.float64),
             root_quat=cols["root_quat"].astype(np.float64),
             joint_pos=cols["joint_pos"].astype(np.float64),
             joint_names=joint_names or tuple(row["joint_names"]),
             meta={"clip_id": cid, "store_version": arrays.version},
-        )  # fmt: skip
+        )
         if fps is not None and fps != motion.fps:
             motion = resample_robot_motion(motion, fps)
         path = export_path(out, cid, FORMATS[fmt])
         path.parent.mkdir(parents=True, exist_ok=True)
         write_robot_motion(motion, path)
-        written.append({"clip_id": cid, "file": str(path.relative_to(out)),
-                        "frames": motion.n_frames, "fps": motion.fps,
-                        "mirror": bool(row["mirror"]), "motion_class": row["motion_class"]})  # fmt: skip
+        written.append(
+            {
+                "clip_id": cid,
+                "file": str(path.relative_to(out)),
+                "frames": motion.n_frames,
+                "fps": motion.fps,
+                "mirror": bool(row["mirror"]),
+                "motion_class": row["motion_class"],
+            }
+        )
     info = store.version_info(arrays.version)
     manifest = {
-        "store": str(store.root), "version": arrays.version, "format": fmt,
+        "store": str(store.root),
+        "version": arrays.version,
+        "format": fmt,
         "content_hash": info.metadata.get("content_hash"),
-        "accepted_only": accepted_only, "include_mirrors": include_mirrors, "clips": written,
-    }  # fmt: skip
+        "accepted_only": accepted_only,
+        "include_mirrors": include_mirrors,
+        "clips": written,
+    }
     out.mkdir(parents=True, exist_ok=True)
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest

@@ -61,10 +61,10 @@ def delta_stats(table: pa.Table) -> str:
         col = table[name]
         nulls[name] = int(col.null_count)
         typ = col.type
-        if pa.types.is_string(typ) or pa.types.is_integer(typ) or pa.types.is_floating(typ):
-            if col.null_count < len(col):
-                mm = pc.min_max(col)
-                mins[name], maxs[name] = _scalar(mm["min"]), _scalar(mm["max"])
+        primitive = pa.types.is_string(typ) or pa.types.is_integer(typ) or pa.types.is_floating(typ)
+        if primitive and col.null_count < len(col):
+            mm = pc.min_max(col)
+            mins[name], maxs[name] = _scalar(mm["min"]), _scalar(mm["max"])
     return json.dumps(
         {"numRecords": table.num_rows, "minValues": mins, "maxValues": maxs, "nullCount": nulls},
         sort_keys=True,
@@ -79,13 +79,18 @@ def _fsync(path: Path) -> None:
         os.close(fd)
 
 
-def write_file(
-    table_root: Path, table: pa.Table, settings: WriteSettings, prefix: str
-) -> DataFile:
+def parquet_options(schema: pa.Schema, settings: WriteSettings) -> dict[str, object]:
+    """Writer options: dictionary-encode only strings (float vectors never repeat, and trying a
+    dictionary on them costs write and read time)."""
+    strings = [f.name for f in schema if pa.types.is_string(f.type)]
+    return {"compression": settings.compression, "use_dictionary": strings or False}
+
+
+def write_file(table_root: Path, table: pa.Table, settings: WriteSettings, prefix: str) -> DataFile:
     """Write ``table`` as one Parquet file under ``table_root``, fsync it, and hash it."""
     name = f"part-{prefix}-{uuid.uuid4().hex}.parquet"
     path = table_root / name
-    with pq.ParquetWriter(path, table.schema, compression=settings.compression) as writer:
+    with pq.ParquetWriter(path, table.schema, **parquet_options(table.schema, settings)) as writer:
         writer.write_table(table, row_group_size=settings.row_group_size)
     if settings.fsync:
         _fsync(path)

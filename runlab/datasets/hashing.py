@@ -78,7 +78,9 @@ def clip_hashes(sorted_frames: pa.Table) -> dict[str, str]:
 
 def version_hash(clip_frame_hashes: Mapping[str, str | None] | Iterable[tuple[str, str]]) -> str:
     """Content hash of a version from its clips' frame hashes (clips without frames skipped)."""
-    items = clip_frame_hashes.items() if isinstance(clip_frame_hashes, Mapping) else clip_frame_hashes
+    items = (
+        clip_frame_hashes.items() if isinstance(clip_frame_hashes, Mapping) else clip_frame_hashes
+    )
     h = hashlib.sha256(_VERSION_TAG)
     for clip_id, digest in sorted((c, d) for c, d in items if d):
         h.update(f"{clip_id}\t{digest}\n".encode())

@@ -32,21 +32,29 @@ class FileCheck:
 
     def describe(self) -> str:
         if self.status == "corrupt":
-            return (f"{self.table}/{self.path}: sha256 {self.actual[:16]}… does not match the "
-                    f"recorded {self.expected[:16]}… (file corrupted or replaced)")  # fmt: skip
+            return (
+                f"{self.table}/{self.path}: sha256 {self.actual[:16]}… does not match the "
+                f"recorded {self.expected[:16]}… (file corrupted or replaced)"
+            )
         if self.status == "missing":
             return f"{self.table}/{self.path}: file missing"
         if self.status == "size":
-            return f"{self.table}/{self.path}: size {self.actual} differs from the recorded {self.expected}"
+            return (
+                f"{self.table}/{self.path}: size {self.actual} differs from the recorded "
+                f"{self.expected}"
+            )
         if self.status == "unrecorded":
             return f"{self.table}/{self.path}: no recorded sha256 (not written by runlab)"
         return f"{self.table}/{self.path}: ok"
 
 
 def check_file(
-    table: str, table_root: Path, active: delta_log.ActiveFile, expected: str | None,
+    table: str,
+    table_root: Path,
+    active: delta_log.ActiveFile,
+    expected: str | None,
     use_cache: bool = True,
-) -> FileCheck:  # fmt: skip
+) -> FileCheck:
     path = table_root / active.path
     try:
         st = os.stat(path)
@@ -67,12 +75,18 @@ def check_file(
     return FileCheck(table, active.path, "ok", expected, actual)
 
 
-def check_table(
-    table: str, uri: str, version: int | None, recorded: dict[str, str], use_cache: bool = True
+def check_files(
+    table: str,
+    uri: str,
+    files: dict[str, delta_log.ActiveFile],
+    recorded: dict[str, str],
+    use_cache: bool = True,
 ) -> list[FileCheck]:
     root = Path(uri)
-    return [check_file(table, root, active, recorded.get(path), use_cache)
-            for path, active in sorted(delta_log.active_files(uri, version).items())]  # fmt: skip
+    return [
+        check_file(table, root, active, recorded.get(path), use_cache)
+        for path, active in sorted(files.items())
+    ]
 
 
 def raise_on_failure(checks: list[FileCheck], what: str) -> None:

@@ -36,7 +36,9 @@ class Moments:
     def merge(self, other: Moments) -> Moments:
         """Chan et al. (1979): combine two disjoint samples' moments."""
         if self.mean.shape != other.mean.shape:
-            raise ValueError(f"cannot merge moments of dims {self.mean.shape} and {other.mean.shape}")
+            raise ValueError(
+                f"cannot merge moments of dims {self.mean.shape} and {other.mean.shape}"
+            )
         if other.count == 0:
             return self
         if self.count == 0:

@@ -15,9 +15,7 @@ STYLES = {
 }
 
 
-def histogram_png(
-    by_subset: dict[str, dict[str, Histogram]], path: str | Path, title: str
-) -> Path:
+def histogram_png(by_subset: dict[str, dict[str, Histogram]], path: str | Path, title: str) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -30,8 +28,13 @@ def histogram_png(
         notes = []
         for subset, hists in by_subset.items():
             h = hists[name]
-            ax.stairs(h.counts, h.edges, label=f"{subset} (n={h.total})", linewidth=1.6,
-                      **STYLES.get(subset, {}))  # fmt: skip
+            ax.stairs(
+                h.counts,
+                h.edges,
+                label=f"{subset} (n={h.total})",
+                linewidth=1.6,
+                **STYLES.get(subset, {}),
+            )
             if h.underflow or h.overflow:
                 notes.append(f"{subset}: {h.underflow} below, {h.overflow} above range")
         ax.set_xlabel(LABELS[name])

@@ -18,19 +18,26 @@ from runlab.datasets.histograms import Histogram
 from runlab.datasets.moments import Moments
 from runlab.datasets.splits import check_split, splits_of
 from runlab.datasets.stats import (
-    SUBSETS, clip_rows_of, feature_names, histograms_of, merge_moments, version_row,
-)  # fmt: skip
+    SUBSETS,
+    clip_rows_of,
+    feature_names,
+    histograms_of,
+    merge_moments,
+    version_row,
+)
 from runlab.datasets.store import ClipStore
 
 
-def histograms(store: ClipStore, version: int | str | None = None,
-               subset: str = "accepted+mirrored") -> dict[str, Histogram]:  # fmt: skip
+def histograms(
+    store: ClipStore, version: int | str | None = None, subset: str = "accepted+mirrored"
+) -> dict[str, Histogram]:
     v = store.resolve(version)
     return histograms_of(version_row(store.stats(v), v, subset), store.config)
 
 
-def all_histograms(store: ClipStore, version: int | str | None = None
-                   ) -> dict[str, dict[str, Histogram]]:  # fmt: skip
+def all_histograms(
+    store: ClipStore, version: int | str | None = None
+) -> dict[str, dict[str, Histogram]]:
     """subset -> histogram name -> Histogram, for the three subsets of a version."""
     v = store.resolve(version)
     stats = store.stats(v)
@@ -48,8 +55,12 @@ def moments(
 ) -> Moments:
     """Exact mean and variance of the features (``feature_names``) over the chosen clips."""
     v = store.resolve(version)
-    clips = select_clips(store.clips(v), accepted_only=accepted_only,
-                         include_mirrors=include_mirrors, clip_ids=clip_ids)  # fmt: skip
+    clips = select_clips(
+        store.clips(v),
+        accepted_only=accepted_only,
+        include_mirrors=include_mirrors,
+        clip_ids=clip_ids,
+    )
     names = check_split(split if split is None or isinstance(split, str) else tuple(split))
     if names is not None:
         clips = clips.filter(pa.array([s in names for s in splits_of(clips, store.config.split)]))
@@ -77,8 +88,9 @@ class HashReport:
         return self.recorded == self.recomputed and not self.mismatched_clips
 
 
-def content_hash(store: ClipStore, version: int | str | None = None,
-                 recompute: bool = False) -> HashReport | str:  # fmt: skip
+def content_hash(
+    store: ClipStore, version: int | str | None = None, recompute: bool = False
+) -> HashReport | str:
     """The recorded content hash of a version, or (``recompute``) a report comparing it with one
     recomputed from the frames themselves."""
     info = store.version_info(version)
@@ -108,11 +120,13 @@ class VerifyReport:
 
     def as_dict(self) -> dict[str, Any]:
         return {
-            "ok": self.ok, "versions": self.versions, "files_checked": len(self.checks),
+            "ok": self.ok,
+            "versions": self.versions,
+            "files_checked": len(self.checks),
             "failures": [c.describe() for c in self.failures()],
             "unrecorded": [f"{c.table}/{c.path}" for c in self.checks if c.status == "unrecorded"],
             "untracked": self.untracked,
-        }  # fmt: skip
+        }
 
 
 def verify(store: ClipStore, versions: Iterable[int | str] | None = None) -> VerifyReport:
@@ -122,8 +136,11 @@ def verify(store: ClipStore, versions: Iterable[int | str] | None = None) -> Ver
     seen: dict[tuple[str, str], integrity.FileCheck] = {}
     for v in chosen:
         info = store.version_info(v)
-        for table, tv in (("frames", info.frames_version), ("stats", info.stats_version),
-                          ("clips", info.version)):  # fmt: skip
+        for table, tv in (
+            ("frames", info.frames_version),
+            ("stats", info.stats_version),
+            ("clips", info.version),
+        ):
             if tv < 0:
                 continue
             uri = store.uri(table)
@@ -131,7 +148,10 @@ def verify(store: ClipStore, versions: Iterable[int | str] | None = None) -> Ver
             for path, active in delta_log.active_files(uri, tv).items():
                 if (table, path) not in seen:
                     seen[(table, path)] = integrity.check_file(
-                        table, Path(uri), active, recorded.get(path),
+                        table,
+                        Path(uri),
+                        active,
+                        recorded.get(path),
                         use_cache=False,
                     )
     untracked = {}

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
+from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -59,8 +60,7 @@ class SamplerReport:
 
 def _bin_labels(spec: BinSpec) -> list[str]:
     e = spec.edges
-    return ([f"<{e[0]:g}"] + [f"[{a:g},{b:g})" for a, b in zip(e[:-1], e[1:], strict=True)]
-            + [f">={e[-1]:g}"])  # fmt: skip
+    return [f"<{e[0]:g}"] + [f"[{a:g},{b:g})" for a, b in pairwise(e)] + [f">={e[-1]:g}"]
 
 
 class SpeedBalancedSampler(Sampler[int]):
@@ -85,7 +85,9 @@ class SpeedBalancedSampler(Sampler[int]):
         if values.ndim != 1 or values.size == 0:
             raise ValueError("the sampler needs a non-empty 1-d array of per-item values")
         if alpha < 0 or max_weight_ratio < 1:
-            raise ValueError(f"need alpha >= 0 and max_weight_ratio >= 1 ({alpha}, {max_weight_ratio})")
+            raise ValueError(
+                f"need alpha >= 0 and max_weight_ratio >= 1 ({alpha}, {max_weight_ratio})"
+            )
         self.spec = spec
         self.feature = feature
         self.alpha = alpha
@@ -141,8 +143,9 @@ class SpeedBalancedSampler(Sampler[int]):
         )
 
 
-def sampler_for(dataset, settings=None, spec: BinSpec | None = None, **kwargs: Any
-                ) -> SpeedBalancedSampler:  # fmt: skip
+def sampler_for(
+    dataset, settings=None, spec: BinSpec | None = None, **kwargs: Any
+) -> SpeedBalancedSampler:
     """A sampler over a ``WindowDataset``'s windows with the store's speed bins and settings."""
     from runlab.datasets.store_config import load_store_config
 
@@ -150,8 +153,12 @@ def sampler_for(dataset, settings=None, spec: BinSpec | None = None, **kwargs: A
     s = settings or cfg.sampler
     bins = spec or cfg.bins[s.feature]
     values = dataset.window_speeds() if s.feature == "speed" else _feature(dataset, s.feature)
-    opts = {"alpha": s.alpha, "max_weight_ratio": s.max_weight_ratio, "feature": s.feature,
-            **kwargs}  # fmt: skip
+    opts = {
+        "alpha": s.alpha,
+        "max_weight_ratio": s.max_weight_ratio,
+        "feature": s.feature,
+        **kwargs,
+    }
     return SpeedBalancedSampler(values, bins, **opts)
 
 

@@ -163,8 +163,12 @@ def field_names(schema: pa.Schema, column: str) -> list[str] | None:
 
 def named_frames_schema(joint_names: list[str], body_names: list[str]) -> pa.Schema:
     """FRAMES_SCHEMA with the component names of every vector in its field metadata."""
-    names = {**VECTOR_COMPONENTS, "joint_pos": joint_names, "joint_vel": joint_names,
-             "body_pos": [f"{b}.{a}" for b in body_names for a in "xyz"]}  # fmt: skip
+    names = {
+        **VECTOR_COMPONENTS,
+        "joint_pos": joint_names,
+        "joint_vel": joint_names,
+        "body_pos": [f"{b}.{a}" for b in body_names for a in "xyz"],
+    }
     fields = []
     for f in FRAMES_SCHEMA:
         if f.name in names:

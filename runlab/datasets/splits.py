@@ -29,8 +29,9 @@ def unit_hash(key: str, salt: str) -> float:
     return int.from_bytes(digest[:8], "big") / 2.0**64
 
 
-def split_of(clip_id: str, mirror_of: str | None = None,
-             settings: SplitSettings | None = None) -> str:  # fmt: skip
+def split_of(
+    clip_id: str, mirror_of: str | None = None, settings: SplitSettings | None = None
+) -> str:
     s = settings or load_store_config().split
     u = unit_hash(split_key(clip_id, mirror_of), s.salt)
     if u < s.train:
@@ -42,8 +43,9 @@ def splits_of(clips: pa.Table, settings: SplitSettings | None = None) -> np.ndar
     """(n_clips,) split name of each clip row."""
     ids = clips["clip_id"].to_pylist()
     originals = clips["mirror_of"].to_pylist()
-    return np.array([split_of(c, m, settings) for c, m in zip(ids, originals, strict=True)],
-                    dtype=object)  # fmt: skip
+    return np.array(
+        [split_of(c, m, settings) for c, m in zip(ids, originals, strict=True)], dtype=object
+    )
 
 
 def check_split(name: str | Sequence[str] | None) -> tuple[str, ...] | None:

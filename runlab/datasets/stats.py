@@ -48,11 +48,18 @@ def clip_row(item: ClipStatsInput, config: StoreConfig) -> dict[str, object]:
     values = velocity_values(item.command)
     m = Moments.of(item.features)
     return {
-        "scope": "clip", "clip_id": item.clip_id, "store_version": None, "subset": None,
-        "n_clips": 1, "n_frames": int(item.command.shape[0]), "bins_hash": config.bins_hash,
+        "scope": "clip",
+        "clip_id": item.clip_id,
+        "store_version": None,
+        "subset": None,
+        "n_clips": 1,
+        "n_frames": int(item.command.shape[0]),
+        "bins_hash": config.bins_hash,
         **{f"hist_{h}": config.bins[h].counts(values[h]).tolist() for h in HISTOGRAMS},
-        "feature_count": m.count, "feature_mean": m.mean.tolist(), "feature_m2": m.m2.tolist(),
-    }  # fmt: skip
+        "feature_count": m.count,
+        "feature_mean": m.mean.tolist(),
+        "feature_m2": m.m2.tolist(),
+    }
 
 
 def rows_table(rows: Sequence[Mapping[str, object]]) -> pa.Table:
@@ -102,9 +109,12 @@ def merge_rows(table: pa.Table, config: StoreConfig) -> dict[str, object]:
     return {
         "n_clips": int(pc.sum(table["n_clips"]).as_py() or 0) if table.num_rows else 0,
         "n_frames": int(pc.sum(table["n_frames"]).as_py() or 0) if table.num_rows else 0,
-        "bins_hash": config.bins_hash, **hists,
-        "feature_count": m.count, "feature_mean": m.mean.tolist(), "feature_m2": m.m2.tolist(),
-    }  # fmt: skip
+        "bins_hash": config.bins_hash,
+        **hists,
+        "feature_count": m.count,
+        "feature_mean": m.mean.tolist(),
+        "feature_m2": m.m2.tolist(),
+    }
 
 
 def subset_clip_ids(clips: pa.Table) -> dict[str, set[str]]:
@@ -124,9 +134,18 @@ def version_rows(
     """The three subset rows of ``version`` from its clips' stats rows."""
     rows = []
     for subset, ids in subset_clip_ids(clips).items():
-        picked = clip_stats.filter(pc.is_in(clip_stats["clip_id"], pa.array(sorted(ids), pa.string())))
-        rows.append({"scope": "version", "clip_id": None, "store_version": version,
-                     "subset": subset, **merge_rows(picked, config)})  # fmt: skip
+        picked = clip_stats.filter(
+            pc.is_in(clip_stats["clip_id"], pa.array(sorted(ids), pa.string()))
+        )
+        rows.append(
+            {
+                "scope": "version",
+                "clip_id": None,
+                "store_version": version,
+                "subset": subset,
+                **merge_rows(picked, config),
+            }
+        )
     return rows
 
 
@@ -150,15 +169,23 @@ def histograms_of(row: Mapping[str, object], config: StoreConfig) -> dict[str, H
             f"these stats were binned with bins {str(row['bins_hash'])[:12]}, but "
             f"assets/store.toml now defines {config.bins_hash[:12]}"
         )
-    return {h: Histogram.from_stored(h, config.bins[h], np.asarray(row[f"hist_{h}"]))
-            for h in HISTOGRAMS}  # fmt: skip
+    return {
+        h: Histogram.from_stored(h, config.bins[h], np.asarray(row[f"hist_{h}"]))
+        for h in HISTOGRAMS
+    }
 
 
 def moments_of(row: Mapping[str, object]) -> Moments:
-    return Moments(int(row["feature_count"]), np.asarray(row["feature_mean"], np.float64),
-                   np.asarray(row["feature_m2"], np.float64))  # fmt: skip
+    return Moments(
+        int(row["feature_count"]),
+        np.asarray(row["feature_mean"], np.float64),
+        np.asarray(row["feature_m2"], np.float64),
+    )
 
 
 def feature_names(joint_names: Sequence[str]) -> list[str]:
-    return ([f"joint_pos/{n}" for n in joint_names] + [f"joint_vel/{n}" for n in joint_names]
-            + ["command/vx", "command/vy", "command/wz"])  # fmt: skip
+    return (
+        [f"joint_pos/{n}" for n in joint_names]
+        + [f"joint_vel/{n}" for n in joint_names]
+        + ["command/vx", "command/vy", "command/wz"]
+    )

@@ -35,8 +35,13 @@ EMPTY = {"frames": FRAMES_SCHEMA, "stats": STATS_SCHEMA, "clips": CLIPS_SCHEMA}
 
 def _git(*args: str) -> str | None:
     try:
-        out = subprocess.run(["git", "-C", str(REPO_ROOT), *args], capture_output=True,
-                             text=True, timeout=5, check=True)  # fmt: skip
+        out = subprocess.run(
+            ["git", "-C", str(REPO_ROOT), *args],
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return out.stdout.strip()
@@ -67,8 +72,9 @@ class StoreVersion:
 class ClipStore:
     """A clip store folder. Reads never lock; writes take the store's writer lock."""
 
-    def __init__(self, root: str | Path, config: StoreConfig | None = None,
-                 verify: bool | None = None):  # fmt: skip
+    def __init__(
+        self, root: str | Path, config: StoreConfig | None = None, verify: bool | None = None
+    ):
         self.root = Path(root)
         self.config = config or load_store_config()
         self.verify_on_read = self.config.verify_on_read if verify is None else verify
@@ -152,8 +158,9 @@ class ClipStore:
     # --- reads -----------------------------------------------------------------------------------
 
     def _table_version(self, table: str, info: StoreVersion) -> int:
-        return {"clips": info.version, "frames": info.frames_version,
-                "stats": info.stats_version}[table]  # fmt: skip
+        return {"clips": info.version, "frames": info.frames_version, "stats": info.stats_version}[
+            table
+        ]
 
     def recorded_hashes(self, table: str) -> dict[str, str]:
         uri = self.uri(table)
@@ -172,13 +179,20 @@ class ClipStore:
         if tv < 0:
             return None
         uri = self.uri(table)
+        delta = DeltaTable(uri, version=tv)
         if self.verify_on_read:
-            checks = integrity.check_table(table, uri, tv, self.recorded_hashes(table))
+            files = delta_log.active_files(uri, tv, delta)
+            checks = integrity.check_files(table, uri, files, self.recorded_hashes(table))
             integrity.raise_on_failure(checks, f"{self.root} version {info.version}, table {table}")
-        return DeltaTable(uri, version=tv).to_pyarrow_dataset()
+        return delta.to_pyarrow_dataset()
 
-    def _read(self, table: str, version: int | str | None, columns: list[str] | None,
-              clip_ids: Iterable[str] | None) -> pa.Table:  # fmt: skip
+    def _read(
+        self,
+        table: str,
+        version: int | str | None,
+        columns: list[str] | None,
+        clip_ids: Iterable[str] | None,
+    ) -> pa.Table:
         data = self.dataset(table, version)
         if data is None:
             empty = EMPTY[table].empty_table()
@@ -188,14 +202,22 @@ class ClipStore:
             filt = pc.field("clip_id").isin(pa.array(sorted(set(clip_ids)), pa.string()))
         return data.to_table(columns=columns, filter=filt)
 
-    def clips(self, version: int | str | None = None, columns: list[str] | None = None,
-              clip_ids: Iterable[str] | None = None) -> pa.Table:  # fmt: skip
+    def clips(
+        self,
+        version: int | str | None = None,
+        columns: list[str] | None = None,
+        clip_ids: Iterable[str] | None = None,
+    ) -> pa.Table:
         if not self.exists():
             return CLIPS_SCHEMA.empty_table()
         return self._read("clips", version, columns, clip_ids)
 
-    def frames(self, version: int | str | None = None, columns: list[str] | None = None,
-               clip_ids: Iterable[str] | None = None) -> pa.Table:  # fmt: skip
+    def frames(
+        self,
+        version: int | str | None = None,
+        columns: list[str] | None = None,
+        clip_ids: Iterable[str] | None = None,
+    ) -> pa.Table:
         return self._read("frames", version, columns, clip_ids)
 
     def stats(self, version: int | str | None = None) -> pa.Table:
@@ -231,15 +253,18 @@ class ClipStore:
     def tag_history(self) -> list[tags.TagEvent]:
         return tags.history(self.tags_uri)
 
-    def tag(self, version: int | str, name: str, *, force: bool = False,
-            note: str | None = None) -> tags.TagEvent:  # fmt: skip
+    def tag(
+        self, version: int | str, name: str, *, force: bool = False, note: str | None = None
+    ) -> tags.TagEvent:
         """Name a version. An existing tag moves only with ``force`` (the move is recorded)."""
         tags.check_name(name)
         with self.lock():
             v = self.resolve(version)
             current = self.tags().get(name)
             if current is not None and current != v and not force:
-                raise StoreError(f"tag {name!r} already names version {current}; use force to move it")
+                raise StoreError(
+                    f"tag {name!r} already names version {current}; use force to move it"
+                )
             if current == v:
                 return next(e for e in reversed(self.tag_history()) if e.name == name)
             return tags.write_event(self.tags_uri, name, v, note, self.config)

@@ -1,4 +1,4 @@
-"""The store's settings from ``assets/store.toml``: bins, file layout, integrity, retries, splits."""
+"""The store's settings (``assets/store.toml``): bins, file layout, integrity, retries, splits."""
 
 from __future__ import annotations
 
@@ -72,8 +72,10 @@ def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
     missing = [h for h in HISTOGRAMS if h not in hist]
     if missing:
         raise ConfigError(f"assets/{STORE_CONFIG}: [histogram] lacks {missing}")
-    bins = {name: BinSpec(float(h["lo"]), float(h["hi"]), int(h["bins"])) for name, h in
-            ((n, hist[n]) for n in HISTOGRAMS)}  # fmt: skip
+    bins = {
+        name: BinSpec(float(h["lo"]), float(h["hi"]), int(h["bins"]))
+        for name, h in ((n, hist[n]) for n in HISTOGRAMS)
+    }
     split = _section(raw, "split")
     total = float(split["train"]) + float(split["val"]) + float(split["test"])
     if abs(total - 1.0) > 1e-9:
@@ -86,17 +88,27 @@ def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
     w = _section(raw, "write")
     return StoreConfig(
         bins=bins,
-        write=WriteSettings(int(w["max_rows_per_file"]), int(w["row_group_size"]),
-                            str(w["compression"]), bool(w["fsync"])),  # fmt: skip
+        write=WriteSettings(
+            int(w["max_rows_per_file"]),
+            int(w["row_group_size"]),
+            str(w["compression"]),
+            bool(w["fsync"]),
+        ),
         verify_on_read=bool(_section(raw, "integrity")["verify_on_read"]),
-        retry=RetryPolicy(float(conc["lock_timeout_s"]), int(conc["commit_attempts"]),
-                          float(conc["backoff_base_s"]), float(conc["backoff_max_s"])),  # fmt: skip
+        retry=RetryPolicy(
+            float(conc["lock_timeout_s"]),
+            int(conc["commit_attempts"]),
+            float(conc["backoff_base_s"]),
+            float(conc["backoff_max_s"]),
+        ),
         log_retention=str(ret["log_retention"]),
         deleted_file_retention=str(ret["deleted_file_retention"]),
-        split=SplitSettings(str(split["salt"]), float(split["train"]), float(split["val"]),
-                            float(split["test"])),  # fmt: skip
-        sampler=SamplerSettings(str(samp["feature"]), float(samp["alpha"]),
-                                float(samp["max_weight_ratio"])),  # fmt: skip
+        split=SplitSettings(
+            str(split["salt"]), float(split["train"]), float(split["val"]), float(split["test"])
+        ),
+        sampler=SamplerSettings(
+            str(samp["feature"]), float(samp["alpha"]), float(samp["max_weight_ratio"])
+        ),
         raw=raw,
     )
 

@@ -33,8 +33,13 @@ def quality_aggregates(clips: pl.DataFrame) -> dict[str, dict[str, float | int |
         col = clips.get_column(f"q_{name}").drop_nulls().drop_nans()
         if col.len() == 0:
             continue
-        out[name] = {"n": col.len(), "mean": col.mean(), "p50": col.median(),
-                     "p95": col.quantile(0.95, "linear"), "max": col.max()}  # fmt: skip
+        out[name] = {
+            "n": col.len(),
+            "mean": col.mean(),
+            "p50": col.median(),
+            "p95": col.quantile(0.95, "linear"),
+            "max": col.max(),
+        }
     return out
 
 
@@ -64,18 +69,33 @@ def version_summary(store: ClipStore, version: int | str | None = None) -> dict[
         "version": info.version,
         "created_at": info.created_at,
         "tags": sorted(t for t, v in tags.items() if v == info.version),
-        "lineage": {k: info.metadata.get(k) for k in (
-            "stage", "base_version", "config_hash", "runlab_version", "git_commit", "git_dirty",
-            "content_hash", "frames_version", "stats_version", "source")},
+        "lineage": {
+            k: info.metadata.get(k)
+            for k in (
+                "stage",
+                "base_version",
+                "config_hash",
+                "runlab_version",
+                "git_commit",
+                "git_dirty",
+                "content_hash",
+                "frames_version",
+                "stats_version",
+                "source",
+            )
+        },
         "counts": info.metadata.get("store_counts") or {},
         "run_counts": info.metadata.get("counts"),
-        "duration_s": {"all": float(originals.get_column("duration").sum() or 0.0),
-                       "accepted": float(accepted.get_column("duration").sum() or 0.0),
-                       "accepted+mirrored": float(ok.filter(pl.col("accepted"))
-                                                  .get_column("duration").sum() or 0.0)},
+        "duration_s": {
+            "all": float(originals.get_column("duration").sum() or 0.0),
+            "accepted": float(accepted.get_column("duration").sum() or 0.0),
+            "accepted+mirrored": float(
+                ok.filter(pl.col("accepted")).get_column("duration").sum() or 0.0
+            ),
+        },
         "classes": classes.to_dicts(),
         "reject_reasons": dict(reasons.most_common()),
         "rejected": ok.filter(~pl.col("accepted")).select("clip_id", "reject_reasons").to_dicts(),
         "failed": failed,
         "quality": {"accepted": quality_aggregates(accepted), "all": quality_aggregates(originals)},
-    }  # fmt: skip
+    }

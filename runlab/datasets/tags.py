@@ -78,8 +78,11 @@ def write_event(
     def plan(latest: int | None) -> delta_log.Transaction:
         return delta_log.Transaction(
             adds=[f.add_action() for f in files],
-            metadata={"files": {f.path: f.sha256 for f in files}, "tag": name,
-                      "tag_version": version},  # fmt: skip
+            metadata={
+                "files": {f.path: f.sha256 for f in files},
+                "tag": name,
+                "tag_version": version,
+            },
         )
 
     delta_log.commit(root, TAGS_SCHEMA, plan, config.retry)

@@ -19,9 +19,9 @@ from runlab.datasets.store import ClipStore
 from runlab.datasets.store_config import SplitSettings
 
 
-def window_starts(lengths: np.ndarray, offsets: np.ndarray, window: int, stride: int) -> tuple[
-    np.ndarray, np.ndarray
-]:  # fmt: skip
+def window_starts(
+    lengths: np.ndarray, offsets: np.ndarray, window: int, stride: int
+) -> tuple[np.ndarray, np.ndarray]:
     """Row index of every window start and its clip index (clips shorter than ``window``: none)."""
     counts = np.where(lengths >= window, (lengths - window) // stride + 1, 0)
     clip = np.repeat(np.arange(lengths.size), counts)
@@ -63,7 +63,9 @@ class WindowDataset(Dataset):
             lengths[~np.isin(self.clip_splits, self.split)] = 0
         self.starts, self.clips = window_starts(lengths, arrays.offsets, window, stride)
         self._offsets = np.arange(window)
-        joints = arrays.names.get("joint_pos") or [f"q{i}" for i in range(self.motion.shape[1] // 2)]
+        joints = arrays.names.get("joint_pos") or [
+            f"q{i}" for i in range(self.motion.shape[1] // 2)
+        ]
         self.motion_names = [f"joint_pos/{n}" for n in joints] + [f"joint_vel/{n}" for n in joints]
         self.command_names = ["vx", "vy", "wz"]
 
@@ -79,10 +81,10 @@ class WindowDataset(Dataset):
         accepted_only: bool = True,
         include_mirrors: bool = True,
     ) -> WindowDataset:
-        arrays = read_arrays(store, version, accepted_only=accepted_only,
-                             include_mirrors=include_mirrors)  # fmt: skip
-        return cls(arrays, window, stride=stride, split=split,
-                   split_settings=store.config.split)  # fmt: skip
+        arrays = read_arrays(
+            store, version, accepted_only=accepted_only, include_mirrors=include_mirrors
+        )
+        return cls(arrays, window, stride=stride, split=split, split_settings=store.config.split)
 
     def __len__(self) -> int:
         return int(self.starts.size)

@@ -32,9 +32,7 @@ def _row_clip(ids: list[str], offsets: np.ndarray, row: int) -> str:
     return ids[int(np.searchsorted(offsets, row, side="right") - 1)]
 
 
-def check_frames(
-    table: pa.Table, widths: dict[str, int]
-) -> tuple[pa.Table, list[str], np.ndarray]:
+def check_frames(table: pa.Table, widths: dict[str, int]) -> tuple[pa.Table, list[str], np.ndarray]:
     """Sort a frames batch by (clip_id, frame) and check it: frames 0..n-1 with no gaps, fixed
     vector widths, finite values. Returns the sorted table, its clip ids and row offsets."""
     table = sort_frames(table)

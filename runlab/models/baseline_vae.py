@@ -21,17 +21,24 @@ class ConditionalVAE(nn.Module):
     kind = "baseline"
     stochastic = True
 
-    def __init__(self, cfg: BaselineConfig, motion_dim: int = MOTION_DIM,
-                 command_dim: int = COMMAND_DIM):  # fmt: skip
+    def __init__(
+        self, cfg: BaselineConfig, motion_dim: int = MOTION_DIM, command_dim: int = COMMAND_DIM
+    ):
         super().__init__()
         self.cfg = cfg
         self.motion_dim, self.command_dim = motion_dim, command_dim
         cond = motion_dim + command_dim
         h, z = cfg.hidden, cfg.latent
-        self.encoder = nn.Sequential(nn.Linear(cond + motion_dim, h), nn.ELU(),
-                                     nn.Linear(h, h), nn.ELU(), nn.Linear(h, 2 * z))  # fmt: skip
-        self.dec = nn.ModuleList([nn.Linear(z + cond, h), nn.Linear(z + h, h),
-                                  nn.Linear(z + h, motion_dim)])  # fmt: skip
+        self.encoder = nn.Sequential(
+            nn.Linear(cond + motion_dim, h),
+            nn.ELU(),
+            nn.Linear(h, h),
+            nn.ELU(),
+            nn.Linear(h, 2 * z),
+        )
+        self.dec = nn.ModuleList(
+            [nn.Linear(z + cond, h), nn.Linear(z + h, h), nn.Linear(z + h, motion_dim)]
+        )
 
     def decode(self, z: torch.Tensor, m: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         h = torch.cat([z, m, c], dim=-1)
@@ -47,8 +54,13 @@ class ConditionalVAE(nn.Module):
         mu, logvar = self.encoder(torch.cat([m, c, target], dim=-1)).chunk(2, dim=-1)
         return mu, logvar.clamp(-10.0, 6.0)
 
-    def step_train(self, m: torch.Tensor, c: torch.Tensor, target: torch.Tensor,
-                   generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    def step_train(
+        self,
+        m: torch.Tensor,
+        c: torch.Tensor,
+        target: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Reconstruction from a posterior sample, and beta * KL(q(z|.) || N(0, I))."""
         mu, logvar = self.encode(m, c, target)
         eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
@@ -56,10 +68,12 @@ class ConditionalVAE(nn.Module):
         kl = -0.5 * torch.mean(torch.sum(1 + logvar - mu.pow(2) - logvar.exp(), dim=-1))
         return self.decode(z, m, c), self.cfg.beta * kl
 
-    def step(self, m: torch.Tensor, c: torch.Tensor,
-             generator: torch.Generator | None = None) -> torch.Tensor:  # fmt: skip
-        z = torch.randn((m.shape[0], self.cfg.latent), generator=generator, device=m.device,
-                        dtype=m.dtype)  # fmt: skip
+    def step(
+        self, m: torch.Tensor, c: torch.Tensor, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
+        z = torch.randn(
+            (m.shape[0], self.cfg.latent), generator=generator, device=m.device, dtype=m.dtype
+        )
         return self.decode(z, m, c)
 
     def forward(self, m: torch.Tensor, c: torch.Tensor, z: torch.Tensor) -> torch.Tensor:

@@ -47,9 +47,15 @@ class Generator:
 
     def save(self, path: Path) -> None:
         sizes = asdict(self.model.cfg)  # type: ignore[arg-type]
-        payload = {"format": "runlab.cmg/1", "kind": self.kind, "sizes": sizes,
-                   "model": self.model.state_dict(), "normalizer": self.normalizer.state_dict(),
-                   "standing": self.standing, "meta": self.meta}  # fmt: skip
+        payload = {
+            "format": "runlab.cmg/1",
+            "kind": self.kind,
+            "sizes": sizes,
+            "model": self.model.state_dict(),
+            "normalizer": self.normalizer.state_dict(),
+            "standing": self.standing,
+            "meta": self.meta,
+        }
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
         torch.save(payload, tmp)
@@ -66,5 +72,9 @@ def load_generator(path: str | Path, device: str | torch.device = "cpu") -> Gene
     model = build_model(payload["kind"], payload["sizes"]).to(device)
     model.load_state_dict(payload["model"])
     model.eval()
-    return Generator(model, Normalizer.from_state_dict(payload["normalizer"]).to(device),
-                     payload["standing"], payload["meta"])  # fmt: skip
+    return Generator(
+        model,
+        Normalizer.from_state_dict(payload["normalizer"]).to(device),
+        payload["standing"],
+        payload["meta"],
+    )

@@ -20,8 +20,13 @@ from runlab.models.moe import MoELinear
 class GatingNetwork(nn.Module):
     def __init__(self, in_features: int, hidden: int, experts: int):
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(in_features, hidden), nn.ELU(),
-                                 nn.Linear(hidden, hidden), nn.ELU(), nn.Linear(hidden, experts))  # fmt: skip
+        self.net = nn.Sequential(
+            nn.Linear(in_features, hidden),
+            nn.ELU(),
+            nn.Linear(hidden, hidden),
+            nn.ELU(),
+            nn.Linear(hidden, experts),
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return torch.softmax(self.net(x), dim=-1)
@@ -31,8 +36,9 @@ class CMG(nn.Module):
     kind = "cmg"
     stochastic = False
 
-    def __init__(self, cfg: CMGModelConfig, motion_dim: int = MOTION_DIM,
-                 command_dim: int = COMMAND_DIM):  # fmt: skip
+    def __init__(
+        self, cfg: CMGModelConfig, motion_dim: int = MOTION_DIM, command_dim: int = COMMAND_DIM
+    ):
         super().__init__()
         if cfg.layers < 2:
             raise ValueError(f"the backbone needs at least 2 layers, got {cfg.layers}")
@@ -63,11 +69,17 @@ class CMG(nn.Module):
                 h = F.elu(h)
         return m + h if self.cfg.residual else h
 
-    def step_train(self, m: torch.Tensor, c: torch.Tensor, target: torch.Tensor,
-                   generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    def step_train(
+        self,
+        m: torch.Tensor,
+        c: torch.Tensor,
+        target: torch.Tensor,
+        generator: torch.Generator | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Prediction and extra loss terms (none for the CMG)."""
         return self(m, c), torch.zeros((), device=m.device)
 
-    def step(self, m: torch.Tensor, c: torch.Tensor,
-             generator: torch.Generator | None = None) -> torch.Tensor:  # fmt: skip
+    def step(
+        self, m: torch.Tensor, c: torch.Tensor, generator: torch.Generator | None = None
+    ) -> torch.Tensor:
         return self(m, c)

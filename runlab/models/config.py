@@ -41,7 +41,7 @@ class CMGModelConfig:
     experts: int = 4
     gate_hidden: int = 64
     layers: int = 3
-    residual: bool = True  # predict m_{t+1} - m_t in z units (same function class, easier fit)
+    residual: bool = False  # True: predict m_{t+1} - m_t in z units
     condition_every_layer: bool = True  # MVAE-style: the command enters every expert layer
 
 
@@ -50,7 +50,7 @@ class BaselineConfig:
     hidden: int = 256
     latent: int = 16
     beta: float = 0.2  # KL weight
-    residual: bool = True
+    residual: bool = False
 
 
 @dataclass(frozen=True)
@@ -63,9 +63,11 @@ class ScheduleConfig:
 
 @dataclass(frozen=True)
 class SamplerConfig:
-    vx_bin: float = 0.25  # histogram bin width of the window's mean vx
-    power: float = 1.0  # weight = count ** -power (0: uniform)
-    max_ratio: float = 20.0  # largest weight / smallest weight
+    """Weights of runlab.datasets.sampler over the store's fixed histogram bins of ``feature``."""
+
+    feature: str = "speed"  # speed | vx: which window mean the weights flatten
+    alpha: float = 1.0  # weight = count ** -alpha (0: uniform)
+    max_weight_ratio: float = 50.0
 
 
 @dataclass(frozen=True)
@@ -194,8 +196,9 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
     return CMGConfig(
         raw=raw,
         data=_section(DataConfig, raw.get("data", {}), f"{where} [data]"),
-        normalization=_section(NormalizationConfig, raw.get("normalization", {}),
-                               f"{where} [normalization]"),  # fmt: skip
+        normalization=_section(
+            NormalizationConfig, raw.get("normalization", {}), f"{where} [normalization]"
+        ),
         model=_section(CMGModelConfig, raw.get("model", {}), f"{where} [model]"),
         baseline=_section(BaselineConfig, raw.get("baseline", {}), f"{where} [baseline]"),
         train=_section(TrainConfig, raw.get("train", {}), f"{where} [train]"),

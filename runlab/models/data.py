@@ -33,12 +33,15 @@ class Clip:
 
     def __post_init__(self) -> None:
         t = self.joint_pos.shape[0]
-        for name, arr, d in (("joint_pos", self.joint_pos, NUM_JOINTS),
-                             ("joint_vel", self.joint_vel, NUM_JOINTS),
-                             ("command", self.command, COMMAND_DIM)):  # fmt: skip
+        for name, arr, d in (
+            ("joint_pos", self.joint_pos, NUM_JOINTS),
+            ("joint_vel", self.joint_vel, NUM_JOINTS),
+            ("command", self.command, COMMAND_DIM),
+        ):
             if arr.shape != (t, d):
-                raise DataError(f"clip {self.clip_id}: {name} has shape {arr.shape}, "
-                                f"expected ({t}, {d})")  # fmt: skip
+                raise DataError(
+                    f"clip {self.clip_id}: {name} has shape {arr.shape}, expected ({t}, {d})"
+                )
 
     @property
     def frames(self) -> int:
@@ -72,8 +75,12 @@ class ClipArrays:
         return sum(c.frames for c in self.clips)
 
     def subset(self, ids: set[str]) -> ClipArrays:
-        return ClipArrays(tuple(c for c in self.clips if c.clip_id in ids), self.fps,
-                          self.joint_names, self.source)  # fmt: skip
+        return ClipArrays(
+            tuple(c for c in self.clips if c.clip_id in ids),
+            self.fps,
+            self.joint_names,
+            self.source,
+        )
 
     def motion(self) -> np.ndarray:
         return np.concatenate([c.motion for c in self.clips]) if self.clips else np.zeros((0, 58))
@@ -89,8 +96,10 @@ class Split:
     test: ClipArrays
 
     def counts(self) -> dict[str, dict[str, int]]:
-        return {name: {"clips": len(part), "frames": part.frames}
-                for name, part in (("train", self.train), ("val", self.val), ("test", self.test))}  # fmt: skip
+        return {
+            name: {"clips": len(part), "frames": part.frames}
+            for name, part in (("train", self.train), ("val", self.val), ("test", self.test))
+        }
 
 
 def _rank(group: str, seed: int) -> str:
@@ -152,5 +161,9 @@ def make_windows(data: ClipArrays, length: int) -> Windows:
         offset += clip.frames
     if not starts:
         raise DataError(f"no clip has {length} frames (clips: {len(data)}, frames: {data.frames})")
-    return Windows(data.motion().astype(np.float32), data.commands().astype(np.float32),
-                   np.concatenate(starts).astype(np.int64), length)  # fmt: skip
+    return Windows(
+        data.motion().astype(np.float32),
+        data.commands().astype(np.float32),
+        np.concatenate(starts).astype(np.int64),
+        length,
+    )

@@ -47,8 +47,9 @@ def _windows(cfg: CMGConfig) -> tuple[int, int]:
 
 def build_reference(split: Split, cfg: CMGConfig, g1: G1) -> Reference:
     win, stride = _windows(cfg)
-    feats = np.concatenate([window_features(c.joint_pos, cfg.fps, win, stride)
-                            for c in split.train.clips])  # fmt: skip
+    feats = np.concatenate(
+        [window_features(c.joint_pos, cfg.fps, win, stride) for c in split.train.clips]
+    )
     scale = FeatureScale.fit(feats, 29)
     speed = speed_reference(split.train, int(cfg.eval.freeze_window_s * cfg.fps))
     return Reference(split, scale, speed, reference_gait(split, cfg, g1))
@@ -98,7 +99,7 @@ def _clip_rollouts(gen: Generator, clips: ClipArrays, samples: int, seed: int) -
 
 
 def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dict[str, Any]:
-    test, drop = ref.split.test, int(round(cfg.eval.drop_s * cfg.fps))
+    test, drop = ref.split.test, round(cfg.eval.drop_s * cfg.fps)
     samples = cfg.eval.baseline_samples if gen.model.stochastic else 1
     trajs = _clip_rollouts(gen, test, samples, seed)
     win, stride = _windows(cfg)
@@ -118,9 +119,15 @@ def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dic
     rf, wh = ref.scale(np.concatenate(r_feats)), np.concatenate(r_whalf)
     gf = ref.scale(np.concatenate(g_feats))
     window = fd_with_floor(gf, rf[wh == 0], rf[wh == 1], cfg.eval.fd_n, seed)
-    return {"fd_frame": {**frame.as_dict(), "generated_pool": len(g_frames),
-                         "reference_pool": len(rz), "rollouts": len(trajs)},
-            "fd_win": {**window.as_dict(), "generated_pool": len(gf), "reference_pool": len(rf)}}  # fmt: skip
+    return {
+        "fd_frame": {
+            **frame.as_dict(),
+            "generated_pool": len(g_frames),
+            "reference_pool": len(rz),
+            "rollouts": len(trajs),
+        },
+        "fd_win": {**window.as_dict(), "generated_pool": len(gf), "reference_pool": len(rf)},
+    }
 
 
 def lrec_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dict[str, Any]:
@@ -132,8 +139,11 @@ def lrec_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> d
             starts.append(clip.motion[s])
             cmds.append(clip.command[s : s + h_max])
             truth.append(clip.joint_pos[s : s + h_max + 1])
-            cells.append(command_cell(clip.command[s : s + h_max].mean(0), ec.grid_vx,
-                                      ec.grid_vy, ec.grid_wz))  # fmt: skip
+            cells.append(
+                command_cell(
+                    clip.command[s : s + h_max].mean(0), ec.grid_vx, ec.grid_vy, ec.grid_wz
+                )
+            )
     if not starts:
         return {"segments": 0, **{f"h{h}": float("nan") for h in ec.horizons}}
     traj = rollout(gen, np.asarray(starts), np.asarray(cmds), seed=seed)
@@ -143,8 +153,9 @@ def lrec_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> d
     return {**l_rec(errors, cells, ec.lrec_min_segments, n_cells), "unit": "rad^2"}
 
 
-def stability_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1,
-                      seed: int) -> tuple[dict[str, Any], dict[str, np.ndarray]]:  # fmt: skip
+def stability_metrics(
+    gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1, seed: int
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     ec = cfg.eval
     commands = grid(cfg.eval)
     rng = np.random.default_rng(seed)
@@ -162,8 +173,11 @@ def stability_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1,
     del z
     frz, judged = frozen(traj, b_cmd, ref.speed, cfg.fps, ec)
     start_kind = np.repeat(np.asarray(kinds), len(commands))
-    out: dict[str, Any] = {"rollouts": len(traj), "seconds": ec.stability_s,
-                           "commands": len(commands)}  # fmt: skip
+    out: dict[str, Any] = {
+        "rollouts": len(traj),
+        "seconds": ec.stability_s,
+        "commands": len(commands),
+    }
     for kind in ("standing", "test"):
         sel = start_kind == kind
         js = sel & judged
@@ -177,17 +191,22 @@ def stability_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1,
         }
     out["drift"] = drift(traj, ~div, ref.scale, cfg.fps, ec, ec.fd_n, seed)
     straight = np.flatnonzero((start_kind == "standing") & (b_cmd[:, 1] == 0) & (b_cmd[:, 2] == 0))
-    return out, {"gait_traj": traj[straight], "gait_vx": b_cmd[straight, 0],
-                 "gait_ok": ~div[straight]}  # fmt: skip
+    return out, {
+        "gait_traj": traj[straight],
+        "gait_vx": b_cmd[straight, 0],
+        "gait_ok": ~div[straight],
+    }
 
 
 def gait_metrics(arrays: dict[str, np.ndarray], cfg: CMGConfig, g1: G1) -> dict[str, Any]:
     first = int(GAIT_START_S * cfg.fps)
     rows = {k: [] for k in ("cadence", "duty", "anti_phase", "implied_speed", "step_length")}
-    for traj, vx, ok in zip(arrays["gait_traj"], arrays["gait_vx"], arrays["gait_ok"],
-                            strict=True):  # fmt: skip
-        st = gait_stats(traj[first:, :29], float(vx), g1, cfg.fps, cfg.eval.contact_band) if ok \
-            else None  # fmt: skip
+    for traj, vx, ok in zip(arrays["gait_traj"], arrays["gait_vx"], arrays["gait_ok"], strict=True):
+        st = (
+            gait_stats(traj[first:, :29], float(vx), g1, cfg.fps, cfg.eval.contact_band)
+            if ok
+            else None
+        )
         for k in rows:
             rows[k].append(float(getattr(st, k)) if st is not None else float("nan"))
     vx = arrays["gait_vx"].astype(float)
@@ -196,11 +215,16 @@ def gait_metrics(arrays: dict[str, np.ndarray], cfg: CMGConfig, g1: G1) -> dict[
     slope = float(np.polyfit(vx[moving], cad[moving], 1)[0]) if moving.sum() >= 2 else float("nan")
     imp = np.asarray(rows["implied_speed"])
     err = np.abs(imp - vx)[vx >= 0.5]
-    return {"vx": vx.tolist(), **rows, "cadence_slope_spm_per_m_s": slope,
-            "transition_speed": transition_speed(vx, np.asarray(rows["duty"])),
-            "implied_speed_mae": float(np.nanmean(err)) if np.isfinite(err).any() else float("nan"),
-            "anti_phase_mean": float(np.nanmean(rows["anti_phase"]))
-            if np.isfinite(rows["anti_phase"]).any() else float("nan")}  # fmt: skip
+    return {
+        "vx": vx.tolist(),
+        **rows,
+        "cadence_slope_spm_per_m_s": slope,
+        "transition_speed": transition_speed(vx, np.asarray(rows["duty"])),
+        "implied_speed_mae": float(np.nanmean(err)) if np.isfinite(err).any() else float("nan"),
+        "anti_phase_mean": float(np.nanmean(rows["anti_phase"]))
+        if np.isfinite(rows["anti_phase"]).any()
+        else float("nan"),
+    }
 
 
 def ramp(gen: Generator, cfg: CMGConfig, seed: int) -> dict[str, np.ndarray]:
@@ -213,8 +237,9 @@ def ramp(gen: Generator, cfg: CMGConfig, seed: int) -> dict[str, np.ndarray]:
     return {"t": np.arange(n + 1) / cfg.fps, "vx": np.r_[vx, vx[-1]], "q": traj[:, :29]}
 
 
-def evaluate_generator(gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1,
-                       seed: int = 0) -> tuple[dict[str, Any], dict[str, Any]]:  # fmt: skip
+def evaluate_generator(
+    gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1, seed: int = 0
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """All metrics of one generator (JSON-able) and the arrays the plots need."""
     out = fd_metrics(gen, ref, cfg, seed)
     out["l_rec"] = lrec_metrics(gen, ref, cfg, seed)

@@ -78,7 +78,7 @@ def anti_phase(left: np.ndarray, right: np.ndarray, period: float, fps: float) -
     if not np.isfinite(period):
         return float("nan")
     a, b = left - left.mean(), right - right.mean()
-    lags = np.arange(int(round(period * fps)))
+    lags = np.arange(round(period * fps))
     scores = [np.dot(a[: a.size - k], b[k:]) for k in lags]
     return float(lags[int(np.argmax(scores))] / (period * fps))
 
@@ -95,8 +95,9 @@ class GaitStats:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
 
-def gait_stats(joint_pos: np.ndarray, commanded_speed: float, g1: G1, fps: float,
-               band: float) -> GaitStats:  # fmt: skip
+def gait_stats(
+    joint_pos: np.ndarray, commanded_speed: float, g1: G1, fps: float, band: float
+) -> GaitStats:
     period = stride_period(joint_pos[:, LEFT_HIP_PITCH], fps)
     track = foot_track(joint_pos, g1, fps)
     contact = stance(track, fps, band, moving=commanded_speed > 0.1)
@@ -105,9 +106,13 @@ def gait_stats(joint_pos: np.ndarray, commanded_speed: float, g1: G1, fps: float
     implied = float(sweep.mean()) if sweep.size else float("nan")
     cadence = 120.0 / period if np.isfinite(period) else float("nan")
     step = implied * 60.0 / cadence if np.isfinite(cadence) else float("nan")
-    return GaitStats(cadence, duty,
-                     anti_phase(joint_pos[:, LEFT_HIP_PITCH], joint_pos[:, RIGHT_HIP_PITCH],
-                                period, fps), implied, step)  # fmt: skip
+    return GaitStats(
+        cadence,
+        duty,
+        anti_phase(joint_pos[:, LEFT_HIP_PITCH], joint_pos[:, RIGHT_HIP_PITCH], period, fps),
+        implied,
+        step,
+    )
 
 
 def world_duty(sole_height: np.ndarray) -> float:
@@ -116,7 +121,7 @@ def world_duty(sole_height: np.ndarray) -> float:
 
 
 def transition_speed(speeds: np.ndarray, duty: np.ndarray) -> float:
-    """First speed at which the duty factor falls through 0.5 (linear interpolation); NaN if never."""
+    """First speed where the duty factor falls through 0.5 (linear interpolation); NaN if never."""
     s, d = np.asarray(speeds, float), np.asarray(duty, float)
     for i in range(len(s) - 1):
         if np.isfinite(d[i]) and np.isfinite(d[i + 1]) and d[i] >= 0.5 > d[i + 1]:

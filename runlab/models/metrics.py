@@ -47,13 +47,20 @@ class FDResult:
         return self.fd / self.floor if self.floor > 0 else float("inf")
 
     def as_dict(self) -> dict[str, float | int]:
-        return {"fd": self.fd, "floor": self.floor, "ratio": self.ratio, "n": self.n,
-                "fd_vs_half_a": self.fd_a, "fd_vs_half_b": self.fd_b}  # fmt: skip
+        return {
+            "fd": self.fd,
+            "floor": self.floor,
+            "ratio": self.ratio,
+            "n": self.n,
+            "fd_vs_half_a": self.fd_a,
+            "fd_vs_half_b": self.fd_b,
+        }
 
 
-def fd_with_floor(generated: np.ndarray, ref_a: np.ndarray, ref_b: np.ndarray, n_max: int,
-                  seed: int = 0) -> FDResult:  # fmt: skip
-    """FD at one N on both sides: N = min(n_max, |generated|, |A|, |B|), drawn without replacement."""
+def fd_with_floor(
+    generated: np.ndarray, ref_a: np.ndarray, ref_b: np.ndarray, n_max: int, seed: int = 0
+) -> FDResult:
+    """FD at one N on both sides: N = min(n_max, |gen|, |A|, |B|), drawn without replacement."""
     n = int(min(n_max, len(generated), len(ref_a), len(ref_b)))
     if n < 2:
         raise ValueError(f"too few samples for a Fréchet distance (N = {n})")
@@ -122,9 +129,11 @@ class FeatureScale:
 
 def command_cell(command: np.ndarray, vx: tuple, vy: tuple, wz: tuple) -> tuple[int, int, int]:
     """Nearest grid cell of a (3,) command."""
-    return (int(np.argmin(np.abs(np.asarray(vx) - command[0]))),
-            int(np.argmin(np.abs(np.asarray(vy) - command[1]))),
-            int(np.argmin(np.abs(np.asarray(wz) - command[2]))))  # fmt: skip
+    return (
+        int(np.argmin(np.abs(np.asarray(vx) - command[0]))),
+        int(np.argmin(np.abs(np.asarray(vy) - command[1]))),
+        int(np.argmin(np.abs(np.asarray(wz) - command[2]))),
+    )
 
 
 def l_rec(
@@ -142,10 +151,14 @@ def l_rec(
     for i, cell in enumerate(cells):
         by_cell[cell].append(i)
     kept = {c: idx for c, idx in by_cell.items() if len(idx) >= min_segments}
-    out: dict[str, object] = {"segments": len(cells), "cells_used": len(kept),
-                              "cells_skipped": grid_cells - len(kept),
-                              "cells_too_few": len(by_cell) - len(kept)}  # fmt: skip
+    out: dict[str, object] = {
+        "segments": len(cells),
+        "cells_used": len(kept),
+        "cells_skipped": grid_cells - len(kept),
+        "cells_too_few": len(by_cell) - len(kept),
+    }
     for h, err in errors.items():
-        out[f"h{h}"] = (float(np.mean([np.mean(err[idx]) for idx in kept.values()]))
-                        if kept else float("nan"))  # fmt: skip
+        out[f"h{h}"] = (
+            float(np.mean([np.mean(err[idx]) for idx in kept.values()])) if kept else float("nan")
+        )
     return out

@@ -23,14 +23,25 @@ class MoELinear(nn.Module):
         bound = 1.0 / math.sqrt(in_features)
         nn.init.uniform_(self.weight, -bound, bound)
         nn.init.uniform_(self.bias, -bound, bound)
+        self._cache: tuple[tuple[int, int], torch.Tensor] | None = None
+
+    def stacked_weight(self) -> torch.Tensor:
+        """(in, E*out): all experts side by side. Cached outside autograd (inference), keyed on
+        the weight's storage and version so that loading or training invalidates it."""
+        e, i, o = self.weight.shape
+        if self.training or torch.is_grad_enabled():
+            return self.weight.permute(1, 0, 2).reshape(i, e * o)
+        key = (self.weight.data_ptr(), self.weight._version)
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, self.weight.detach().permute(1, 0, 2).reshape(i, e * o).clone())
+        return self._cache[1]
 
     def forward(self, x: torch.Tensor, gate: torch.Tensor) -> torch.Tensor:
         """x (B, in), gate (B, E) softmax coefficients -> (B, out)."""
-        e, i, o = self.weight.shape
+        e, _, o = self.weight.shape
         # All experts in one (B, in) x (in, E*out) product; einsum's own path for this
         # contraction is ~20x slower in backward when x needs no gradient.
-        stacked = self.weight.permute(1, 0, 2).reshape(i, e * o)
-        outputs = torch.addmm(self.bias.reshape(-1), x, stacked).view(-1, e, o)
+        outputs = torch.addmm(self.bias.reshape(-1), x, self.stacked_weight()).view(-1, e, o)
         return torch.einsum("be,beo->bo", gate, outputs)
 
     def forward_weight_blend(self, x: torch.Tensor, gate: torch.Tensor) -> torch.Tensor:

@@ -40,9 +40,12 @@ class Normalizer:
             hi = np.maximum(hi, box_max)
         hi = np.where(hi - lo < 1e-6, lo + 1.0, hi)
         f = torch.float32
-        return cls(torch.tensor(m.mean(0), dtype=f),
-                   torch.tensor(np.maximum(m.std(0), std_floor), dtype=f),
-                   torch.tensor(lo, dtype=f), torch.tensor(hi, dtype=f))  # fmt: skip
+        return cls(
+            torch.tensor(m.mean(0), dtype=f),
+            torch.tensor(np.maximum(m.std(0), std_floor), dtype=f),
+            torch.tensor(lo, dtype=f),
+            torch.tensor(hi, dtype=f),
+        )
 
     def to(self, device: torch.device | str) -> Normalizer:
         return Normalizer(*(t.to(device) for t in self.tensors()))
@@ -68,7 +71,12 @@ class Normalizer:
         return (np.asarray(m, np.float64) - self.mean.double().numpy()) / self.std.double().numpy()
 
     def state_dict(self) -> dict[str, torch.Tensor]:
-        return {"mean": self.mean, "std": self.std, "cmd_min": self.cmd_min, "cmd_max": self.cmd_max}
+        return {
+            "mean": self.mean,
+            "std": self.std,
+            "cmd_min": self.cmd_min,
+            "cmd_max": self.cmd_max,
+        }
 
     @classmethod
     def from_state_dict(cls, state: dict[str, torch.Tensor]) -> Normalizer:

@@ -23,8 +23,9 @@ def rollout(
     start = np.asarray(start, np.float32)
     commands = np.asarray(commands, np.float32)
     if start.ndim != 2 or commands.ndim != 3 or commands.shape[0] != start.shape[0]:
-        raise ValueError(f"start (B, 58) and commands (B, T, 3) expected, got {start.shape} "
-                         f"and {commands.shape}")  # fmt: skip
+        raise ValueError(
+            f"start (B, 58) and commands (B, T, 3) expected, got {start.shape} and {commands.shape}"
+        )
     out = np.empty((start.shape[0], commands.shape[1] + 1, start.shape[1]), np.float32)
     norm = gen.normalizer
     g = torch.Generator().manual_seed(seed)

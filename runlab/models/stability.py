@@ -27,8 +27,10 @@ SETTLE_S = 5.0
 
 def grid(cfg: EvalConfig) -> np.ndarray:
     """All grid commands (C, 3), vx-major."""
-    return np.array([(vx, vy, wz) for vx in cfg.grid_vx for vy in cfg.grid_vy
-                     for wz in cfg.grid_wz], dtype=np.float64)  # fmt: skip
+    return np.array(
+        [(vx, vy, wz) for vx in cfg.grid_vx for vy in cfg.grid_vy for wz in cfg.grid_wz],
+        dtype=np.float64,
+    )
 
 
 @dataclass(frozen=True)
@@ -57,13 +59,15 @@ def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> S
     s, v = np.concatenate(stds), np.concatenate(speeds)
     edges = np.arange(0.0, max(v.max(), 2.5) + 2 * bin_width, bin_width)
     idx = np.clip(np.digitize(v, edges) - 1, 0, len(edges) - 2)
-    med = np.array([np.median(s[idx == i]) if (idx == i).any() else np.nan
-                    for i in range(len(edges) - 1)])  # fmt: skip
+    med = np.array(
+        [np.median(s[idx == i]) if (idx == i).any() else np.nan for i in range(len(edges) - 1)]
+    )
     return SpeedReference(edges, med)
 
 
-def diverged(traj: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-             cfg: EvalConfig) -> np.ndarray:  # fmt: skip
+def diverged(
+    traj: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarray, cfg: EvalConfig
+) -> np.ndarray:
     """(B,) per rollout: non-finite, |z| beyond the limit, or a joint-limit breach."""
     q = traj[..., :29]
     bad = ~np.isfinite(traj).all(axis=(1, 2))
@@ -74,8 +78,9 @@ def diverged(traj: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarr
     return bad
 
 
-def frozen(traj: np.ndarray, commands: np.ndarray, ref: SpeedReference, fps: float,
-           cfg: EvalConfig) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+def frozen(
+    traj: np.ndarray, commands: np.ndarray, ref: SpeedReference, fps: float, cfg: EvalConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """(frozen, judged) per rollout."""
     window = int(cfg.freeze_window_s * fps)
     settle = int(SETTLE_S * fps)
@@ -90,8 +95,15 @@ def frozen(traj: np.ndarray, commands: np.ndarray, ref: SpeedReference, fps: flo
     return out, judged
 
 
-def drift(traj: np.ndarray, ok: np.ndarray, scale: FeatureScale, fps: float, cfg: EvalConfig,
-          n_max: int, seed: int) -> dict[str, float | int]:  # fmt: skip
+def drift(
+    traj: np.ndarray,
+    ok: np.ndarray,
+    scale: FeatureScale,
+    fps: float,
+    cfg: EvalConfig,
+    n_max: int,
+    seed: int,
+) -> dict[str, float | int]:
     win, stride = int(cfg.window_s * fps), int(cfg.window_stride_s * fps)
 
     def feats(rows: np.ndarray, span: tuple[float, float]) -> np.ndarray:

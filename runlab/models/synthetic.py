@@ -59,7 +59,7 @@ def gait_joints(command: np.ndarray, fps: float, phase0: float = 0.0, style: flo
 
 def schedule(keys: list[tuple[float, float, float, float]], duration: float, fps: float):
     """Piecewise-constant (t, vx, vy, ωz) keypoints, smoothed to human-like changes (T, 3)."""
-    t = np.arange(int(round(duration * fps))) / fps
+    t = np.arange(round(duration * fps)) / fps
     cmd = np.zeros((t.size, 3))
     for start, vx, vy, wz in keys:
         cmd[t >= start] = (vx, vy, wz)
@@ -81,9 +81,12 @@ DEFAULT_SCHEDULES: tuple[list[tuple[float, float, float, float]], ...] = (
 
 
 def synthetic_clips(
-    n_clips: int = 30, duration: float = 10.0, fps: float = 50.0, seed: int = 0,
+    n_clips: int = 30,
+    duration: float = 10.0,
+    fps: float = 50.0,
+    seed: int = 0,
     joint_names: tuple[str, ...] | None = None,
-) -> ClipArrays:  # fmt: skip
+) -> ClipArrays:
     """``n_clips`` clips cycling through :data:`DEFAULT_SCHEDULES` with jittered style/phase."""
     rng = np.random.default_rng(seed)
     clips = []
@@ -99,3 +102,33 @@ def synthetic_clips(
         clips.append(Clip(f"synth_{i:03d}", q, qd, cmd))
     names = joint_names or tuple(f"joint_{j}" for j in range(29))
     return ClipArrays(tuple(clips), fps, names, {"synthetic": True, "seed": seed})
+
+
+def write_store(root, data: ClipArrays, metadata: dict | None = None) -> int:
+    """Commit ``data`` to a clip store at ``root`` as the retarget stage would (tests, demos).
+
+    Columns the generator does not read (root pose, contacts, bodies) come from the store's own
+    synthetic clip writer; joint positions, velocities and commands are ``data``'s.
+    """
+    import pyarrow as pa
+
+    from runlab.datasets.records import clips_table, frames_table
+    from runlab.datasets.store import ClipStore
+    from runlab.datasets.synthetic import synthetic_clip
+
+    frames, rows = [], []
+    for i, clip in enumerate(data.clips):
+        cols, row = synthetic_clip(
+            clip.clip_id, clip.frames, fps=data.fps, seed=i, joint_names=list(data.joint_names)
+        )
+        cols.update(
+            joint_pos=clip.joint_pos.astype(np.float32),
+            joint_vel=clip.joint_vel.astype(np.float32),
+            command=clip.command.astype(np.float32),
+        )
+        frames.append(frames_table(clip.clip_id, cols, data.fps))
+        rows.append(row)
+    store = ClipStore(root)
+    return store.commit(
+        pa.concat_tables(frames), clips_table(rows), [], metadata or {"stage": "synthetic-gaits"}
+    )

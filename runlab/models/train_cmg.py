@@ -22,10 +22,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from torch import nn
 
 from runlab.models.checkpoint import Generator, build_model
-from runlab.models.config import CMGConfig, section_dict
+from runlab.models.config import CMGConfig, TrainConfig, section_dict
 from runlab.models.data import Split, Windows, make_windows
 from runlab.models.normalization import Normalizer
-from runlab.models.sampler import WeightedWindowSampler, velocity_weights
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 
 console = Console()
@@ -73,8 +72,9 @@ def rollout_loss(
 
 
 @torch.no_grad()
-def generated_rollout_mse(model: nn.Module, motion: torch.Tensor, command: torch.Tensor,
-                          teacher: bool, seed: int = 0) -> float:  # fmt: skip
+def generated_rollout_mse(
+    model: nn.Module, motion: torch.Tensor, command: torch.Tensor, teacher: bool, seed: int = 0
+) -> float:
     """Validation: the generation path (prior samples for a CVAE), teacher-forced or open loop."""
     gen = torch.Generator().manual_seed(seed)
     current, total = motion[:, 0], 0.0
@@ -103,6 +103,29 @@ def standing_frame(split: Split) -> np.ndarray:
     return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)])
 
 
+def window_sampler(windows: Windows, tc: TrainConfig, seed: int):
+    """The store's speed-balanced sampler over these windows (their mean speed or vx)."""
+    from runlab.datasets.sampler import SpeedBalancedSampler
+    from runlab.datasets.store_config import load_store_config
+
+    sc = tc.sampler
+    if sc.feature not in ("speed", "vx"):
+        raise ValueError(f"train.sampler.feature must be 'speed' or 'vx', got {sc.feature!r}")
+    rows = windows.starts[:, None] + np.arange(windows.length)[None, :]
+    cmd = windows.command[rows].astype(np.float64)
+    values = (
+        np.hypot(cmd[..., 0], cmd[..., 1]).mean(1) if sc.feature == "speed" else cmd[..., 0].mean(1)
+    )
+    return SpeedBalancedSampler(
+        values,
+        load_store_config().bins[sc.feature],
+        alpha=sc.alpha,
+        max_weight_ratio=sc.max_weight_ratio,
+        seed=seed + 1,
+        feature=sc.feature,
+    )
+
+
 @dataclass
 class TrainResult:
     out_dir: Path
@@ -116,32 +139,44 @@ class TrainResult:
 
 
 class Trainer:
-    def __init__(self, kind: str, cfg: CMGConfig, split: Split, seed: int, out_dir: Path,
-                 meta: dict[str, Any] | None = None, progress: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        kind: str,
+        cfg: CMGConfig,
+        split: Split,
+        seed: int,
+        out_dir: Path,
+        meta: dict[str, Any] | None = None,
+        progress: bool = True,
+    ):
         self.kind, self.cfg, self.seed, self.out_dir = kind, cfg, seed, Path(out_dir)
         self.meta, self.progress = dict(meta or {}), progress
         tc = cfg.train
         nc = cfg.normalization
-        self.normalizer = Normalizer.fit(split.train.motion(), split.train.commands(),
-                                         nc.std_floor, nc.command_box_min, nc.command_box_max)  # fmt: skip
+        self.normalizer = Normalizer.fit(
+            split.train.motion(),
+            split.train.commands(),
+            nc.std_floor,
+            nc.command_box_min,
+            nc.command_box_max,
+        )
         self.standing = torch.tensor(standing_frame(split), dtype=torch.float32)
         self.joint_names = split.train.joint_names
         self.train_w = make_windows(split.train, tc.rollout + 1)
         self.val_w = make_windows(split.val, tc.rollout + 1)
         self.train_m, self.train_c = self._scaled(self.train_w)
         self.val_m, self.val_c = self._val_batch()
-        vx = self.train_w.mean_vx()
-        sc = tc.sampler
-        self.sampler = WeightedWindowSampler(
-            velocity_weights(vx, sc.vx_bin, sc.power, sc.max_ratio), seed=seed + 1)
-        self.sampler_report = self.sampler.report(vx, sc.vx_bin)
+        self.sampler = window_sampler(self.train_w, tc, seed)
+        self.sampler_report = self.sampler.report(n_draws=50_000).as_dict()
         torch.manual_seed(seed)
         sizes = section_dict(cfg.model if kind == "cmg" else cfg.baseline)
         self.model = build_model(kind, sizes)
-        self.optimizer = torch.optim.AdamW(self.model.parameters(), lr=tc.lr,
-                                           weight_decay=tc.weight_decay)  # fmt: skip
-        self.scheduler = torch.optim.lr_scheduler.LambdaLR(self.optimizer,
-                                                           lambda s: lr_factor(s, tc))  # fmt: skip
+        self.optimizer = torch.optim.AdamW(
+            self.model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay
+        )
+        self.scheduler = torch.optim.lr_scheduler.LambdaLR(
+            self.optimizer, lambda s: lr_factor(s, tc)
+        )
         self.generator = torch.Generator().manual_seed(seed + 2)
         self.epoch = 0  # next epoch to run
         self.history: list[dict[str, Any]] = []
@@ -157,33 +192,45 @@ class Trainer:
         n = min(self.cfg.train.val_windows, len(w.starts))
         idx = np.linspace(0, len(w.starts) - 1, n).round().astype(np.int64)
         m, c = w.gather(idx)
-        return (self.normalizer.motion(torch.from_numpy(m)),
-                self.normalizer.command(torch.from_numpy(c)))  # fmt: skip
+        return (
+            self.normalizer.motion(torch.from_numpy(m)),
+            self.normalizer.command(torch.from_numpy(c)),
+        )
 
-    def _batch(self) -> tuple[torch.Tensor, torch.Tensor]:
-        idx = self.sampler.draw(self.cfg.train.batch_size)
-        rows = torch.from_numpy(self.train_w.starts[idx][:, None]
-                                + np.arange(self.train_w.length)[None, :])  # fmt: skip
+    def _batch(self, idx: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+        rows = torch.from_numpy(
+            self.train_w.starts[idx][:, None] + np.arange(self.train_w.length)[None, :]
+        )
         return self.train_m[rows], self.train_c[rows]
 
     # --- state -------------------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        return {"model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),
-                "scheduler": self.scheduler.state_dict(), "sampler": self.sampler.state_dict(),
-                "generator": self.generator.get_state(), "torch_rng": torch.get_rng_state(),
-                "epoch": self.epoch, "history": json.dumps(self.history),
-                "best": list(self.best), "kind": self.kind, "seed": self.seed,
-                "config_hash": self.cfg.hash}  # fmt: skip
+        return {
+            "model": self.model.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "scheduler": self.scheduler.state_dict(),
+            "sampler": self.sampler.state_dict(),
+            "generator": self.generator.get_state(),
+            "torch_rng": torch.get_rng_state(),
+            "epoch": self.epoch,
+            "history": json.dumps(self.history),
+            "best": list(self.best),
+            "kind": self.kind,
+            "seed": self.seed,
+            "config_hash": self.cfg.hash,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state.get("config_hash") != self.cfg.hash or state.get("kind") != self.kind:
-            raise RuntimeError("cannot resume: the checkpoint was made with another config or "
-                               "model kind (use a new run name or drop --resume)")  # fmt: skip
+            raise RuntimeError(
+                "cannot resume: the checkpoint was made with another config or "
+                "model kind (use a new run name or drop --resume)"
+            )
         self.model.load_state_dict(state["model"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.scheduler.load_state_dict(state["scheduler"])
-        self.sampler.load_state_dict(state["sampler"])
+        self.sampler.load_state_dict({k: int(v) for k, v in state["sampler"].items()})
         self.generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
         self.epoch = int(state["epoch"])
@@ -211,8 +258,14 @@ class Trainer:
         return self.epoch
 
     def export_generator(self, path: Path, epoch: int) -> None:
-        meta = {**self.meta, "kind": self.kind, "seed": self.seed, "epoch": epoch,
-                "joint_names": list(self.joint_names), "config_hash": self.cfg.hash}  # fmt: skip
+        meta = {
+            **self.meta,
+            "kind": self.kind,
+            "seed": self.seed,
+            "epoch": epoch,
+            "joint_names": list(self.joint_names),
+            "config_hash": self.cfg.hash,
+        }
         Generator(self.model, self.normalizer, self.standing, meta).save(path)
 
     # --- loop --------------------------------------------------------------------------------
@@ -222,11 +275,19 @@ class Trainer:
         p = student_probability(self.epoch, tc.schedule)
         self.model.train()
         losses, auxes = [], []
-        for _ in range(tc.iterations_per_epoch):
-            m, c = self._batch()
-            mse, aux = rollout_loss(self.model, m, c, p, noise=tc.input_noise,
-                                    generator=self.generator,
-                                    detach_feedback=tc.schedule.detach_feedback)  # fmt: skip
+        # The sampler's draws are a function of (seed, epoch) only: resuming needs no RNG state.
+        draws = self.sampler.indices(self.epoch, tc.iterations_per_epoch * tc.batch_size)
+        for it in range(tc.iterations_per_epoch):
+            m, c = self._batch(draws[it * tc.batch_size : (it + 1) * tc.batch_size])
+            mse, aux = rollout_loss(
+                self.model,
+                m,
+                c,
+                p,
+                noise=tc.input_noise,
+                generator=self.generator,
+                detach_feedback=tc.schedule.detach_feedback,
+            )
             loss = mse + aux
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -238,14 +299,20 @@ class Trainer:
             if bar is not None:
                 bar.update(task, advance=1, description=f"loss {losses[-1]:.4f}")
         self.model.eval()
-        return {"train_mse": float(np.mean(losses)), "train_aux": float(np.mean(auxes)),
-                "student_prob": p, "phase": phase_name(self.epoch, tc.schedule),
-                "lr": float(self.scheduler.get_last_lr()[0])}  # fmt: skip
+        return {
+            "train_mse": float(np.mean(losses)),
+            "train_aux": float(np.mean(auxes)),
+            "student_prob": p,
+            "phase": phase_name(self.epoch, tc.schedule),
+            "lr": float(self.scheduler.get_last_lr()[0]),
+        }
 
     def validate(self) -> dict[str, float]:
         self.model.eval()
-        return {"val_teacher": generated_rollout_mse(self.model, self.val_m, self.val_c, True),
-                "val_rollout": generated_rollout_mse(self.model, self.val_m, self.val_c, False)}
+        return {
+            "val_teacher": generated_rollout_mse(self.model, self.val_m, self.val_c, True),
+            "val_rollout": generated_rollout_mse(self.model, self.val_m, self.val_c, False),
+        }
 
     def fit(self, resume: bool = False, stop_after: int | None = None) -> TrainResult:
         """Train to ``cfg.train.epochs`` (or stop after epoch ``stop_after``, for tests)."""
@@ -257,9 +324,14 @@ class Trainer:
         step0 = self.epoch * tc.iterations_per_epoch
         writer = SummaryWriter(str(self.out_dir / "tensorboard"), purge_step=step0 or None)
         last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
-        columns = (TextColumn(f"[bold]{self.kind} s{self.seed}"), TextColumn("ep {task.fields[ep]}"),
-                   BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                   TextColumn("{task.description}"))  # fmt: skip
+        columns = (
+            TextColumn(f"[bold]{self.kind} s{self.seed}"),
+            TextColumn("ep {task.fields[ep]}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("{task.description}"),
+        )
         with Progress(*columns, console=console, disable=not self.progress, transient=True) as bar:
             while self.epoch < last:
                 task = bar.add_task("", total=tc.iterations_per_epoch, ep=self.epoch + 1)
@@ -280,10 +352,18 @@ class Trainer:
                         f"{self.kind} seed {self.seed} epoch {row['epoch']}/{tc.epochs} "
                         f"({row['phase']}, p_student={row['student_prob']:.2f}) "
                         f"lr {row['lr']:.2e} train {row['train_mse']:.4f} "
-                        f"val teacher {row['val_teacher']:.4f} rollout {row['val_rollout']:.4f}")
+                        f"val teacher {row['val_teacher']:.4f} rollout {row['val_rollout']:.4f}"
+                    )
         writer.close()
         self.export_generator(self.out_dir / "generator_last.pt", self.epoch)
         if not self.generator_path.is_file():  # validation never finite: keep the last weights
             self.export_generator(self.generator_path, self.epoch)
-        return TrainResult(self.out_dir, self.generator_path, self.history, self.best[1],
-                           self.sampler_report, time.perf_counter() - start, resumed)  # fmt: skip
+        return TrainResult(
+            self.out_dir,
+            self.generator_path,
+            self.history,
+            self.best[1],
+            self.sampler_report,
+            time.perf_counter() - start,
+            resumed,
+        )

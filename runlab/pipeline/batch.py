@@ -91,8 +91,10 @@ def run_retarget(
     done = _done_clips(store)
     cfg_hash = config_hash(config.raw)
     jobs, up_to_date = [], []
-    for path, kind in found.jobs:
-        cid = clip_id_for(path, root)
+    ids = [clip_id_for(path, root) for path, _ in found.jobs]
+    for (path, kind), cid in zip(found.jobs, ids, strict=True):
+        if ids.count(cid) > 1:  # e.g. walk.csv next to walk.npz: keep both, told apart
+            cid = f"{cid}_{path.suffix.lstrip('.').lower()}"
         sha = file_sha256(path)
         if done.get(cid) == (sha, cfg_hash):
             up_to_date.append(cid)

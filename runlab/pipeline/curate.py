@@ -46,9 +46,12 @@ def plan_curation(rows: list[dict[str, Any]], config: CurateConfig) -> Plan:
     for cid, row in sorted(originals.items()):
         mirror = mirrors.get(cid)
         wants_mirror = bool(config.mirror["enabled"]) and row["status"] == "ok" and row["accepted"]
-        mirror_ok = (mirror is not None and mirror["curate_config_hash"] == h
-                     and mirror["source_sha256"] == row["source_sha256"]
-                     and mirror["retarget_config_hash"] == row["retarget_config_hash"])  # fmt: skip
+        mirror_ok = (
+            mirror is not None
+            and mirror["curate_config_hash"] == h
+            and mirror["source_sha256"] == row["source_sha256"]
+            and mirror["retarget_config_hash"] == row["retarget_config_hash"]
+        )
         if row["curate_config_hash"] == h and (mirror_ok if wants_mirror else mirror is None):
             plan.up_to_date.append(cid)
             continue
@@ -69,32 +72,52 @@ class Curated:
 
 def _finish(row: dict[str, Any], config: CurateConfig) -> dict[str, Any]:
     reasons = reject_reasons(row, config)
-    return {**row, "accepted": not reasons, "reject_reasons": reasons,
-            "curate_config_hash": config.hash}  # fmt: skip
+    return {
+        **row,
+        "accepted": not reasons,
+        "reject_reasons": reasons,
+        "curate_config_hash": config.hash,
+    }
 
 
-def curate_clip(row: dict[str, Any], cols: dict[str, np.ndarray] | None, config: CurateConfig,
-                g1: G1, body_perm: np.ndarray) -> Curated:  # fmt: skip
+def curate_clip(
+    row: dict[str, Any],
+    cols: dict[str, np.ndarray] | None,
+    config: CurateConfig,
+    g1: G1,
+    body_perm: np.ndarray,
+) -> Curated:
     """One original clip: its curated row and frames, and its mirrored copy when accepted."""
     if row["status"] != "ok" or cols is None:
         return Curated(_finish(row, config), None)
     fps = float(row["fps"])
-    command, how = smooth_command(raw_command(cols["root_pos"], cols["root_quat"], fps), fps,
-                                  config.command)  # fmt: skip
+    command, how = smooth_command(
+        raw_command(cols["root_pos"], cols["root_quat"], fps), fps, config.command
+    )
     speed = np.hypot(command[:, 0], command[:, 1])
     gait = classify(speed, cols["contact"], fps, config.classify)
-    new = _finish({
-        **row, "motion_class": gait.motion_class, "segments": gait.segments,
-        "speed_mean": float(speed.mean()), "speed_max": float(speed.max()),
-        "duty_factor": float(gait.duty.mean()), "cadence_spm": gait.cadence_spm,
-        "command_filter": how, "mirror": False, "mirror_of": None,
-    }, config)  # fmt: skip
+    new = _finish(
+        {
+            **row,
+            "motion_class": gait.motion_class,
+            "segments": gait.segments,
+            "speed_mean": float(speed.mean()),
+            "speed_max": float(speed.max()),
+            "duty_factor": float(gait.duty.mean()),
+            "cadence_spm": gait.cadence_spm,
+            "command_filter": how,
+            "mirror": False,
+            "mirror_of": None,
+        },
+        config,
+    )
     columns = {**cols, "command": command.astype(np.float32)}
     out = Curated(new, columns)
     if config.mirror["enabled"] and new["accepted"]:
         mcols = mirror_columns(columns, g1, body_perm)
-        out.mirror_row = _finish(mirror_row(new, mcols["joint_pos"], g1, config.mirror["suffix"]),
-                                 config)  # fmt: skip
+        out.mirror_row = _finish(
+            mirror_row(new, mcols["joint_pos"], g1, config.mirror["suffix"]), config
+        )
         out.mirror_columns = mcols
     return out
 
@@ -125,8 +148,14 @@ class _Curation:
         ids = [r["clip_id"] for r in rows if r["status"] == "ok" and r["frames_sha256"]]
         if not ids:
             return None
-        return read_arrays(self.store, self.version, tuple(FRAME_VECTORS), accepted_only=False,
-                           include_mirrors=False, clip_ids=ids)  # fmt: skip
+        return read_arrays(
+            self.store,
+            self.version,
+            tuple(FRAME_VECTORS),
+            accepted_only=False,
+            include_mirrors=False,
+            clip_ids=ids,
+        )
 
     def curate(self, index: int, rows: list[dict[str, Any]], keep: bool) -> list[Curated]:
         if index in self._cache:
@@ -166,8 +195,9 @@ def _frames(results: list[Curated]) -> pa.Table | None:
         if c.columns is not None:
             tables.append(frames_table(c.row["clip_id"], c.columns, float(c.row["fps"])))
         if c.mirror_columns is not None:
-            tables.append(frames_table(c.mirror_row["clip_id"], c.mirror_columns,
-                                       float(c.mirror_row["fps"])))  # fmt: skip
+            tables.append(
+                frames_table(c.mirror_row["clip_id"], c.mirror_columns, float(c.mirror_row["fps"]))
+            )
     return pa.concat_tables(tables) if tables else None
 
 
@@ -219,18 +249,27 @@ def _counts(plan: Plan, results: list[Curated]) -> dict[str, Any]:
     for r in rows + mirrors:
         reasons.update({x.split(":", 1)[0] for x in r["reject_reasons"]})
     return {
-        "curated": len(rows), "up_to_date": len(plan.up_to_date),
+        "curated": len(rows),
+        "up_to_date": len(plan.up_to_date),
         "accepted": sum(r["accepted"] for r in rows),
         "rejected": sum(not r["accepted"] for r in rows),
-        "mirrored": len(mirrors), "mirrors_rejected": sum(not m["accepted"] for m in mirrors),
+        "mirrored": len(mirrors),
+        "mirrors_rejected": sum(not m["accepted"] for m in mirrors),
         "mirrors_replaced": len(plan.remove),
         "classes": dict(Counter(r["motion_class"] for r in rows if r["status"] == "ok")),
         "reject_reasons": dict(reasons),
-    }  # fmt: skip
+    }
 
 
-def summarise(store: ClipStore, base: int, version: int, plan: Plan, results: list[Curated],
-              config: CurateConfig, changed: bool) -> dict[str, Any]:  # fmt: skip
+def summarise(
+    store: ClipStore,
+    base: int,
+    version: int,
+    plan: Plan,
+    results: list[Curated],
+    config: CurateConfig,
+    changed: bool,
+) -> dict[str, Any]:
     from runlab.datasets.queries import all_histograms
 
     hists = all_histograms(store, version)
@@ -244,9 +283,18 @@ def summarise(store: ClipStore, base: int, version: int, plan: Plan, results: li
         "config_hash": config.hash,
         "counts": _counts(plan, results),
         "store_counts": store.version_info(version).metadata.get("store_counts"),
-        "rejected": [{"clip_id": c.row["clip_id"], "reasons": c.row["reject_reasons"]}
-                     for c in results if not c.row["accepted"]],  # fmt: skip
-        "speed_histogram": {s: {"total": h.total, "rarest_to_commonest": h.rarest_to_commonest(),
-                                "counts": h.counts.tolist()} for s, h in speed.items()},  # fmt: skip
+        "rejected": [
+            {"clip_id": c.row["clip_id"], "reasons": c.row["reject_reasons"]}
+            for c in results
+            if not c.row["accepted"]
+        ],
+        "speed_histogram": {
+            s: {
+                "total": h.total,
+                "rarest_to_commonest": h.rarest_to_commonest(),
+                "counts": h.counts.tolist(),
+            }
+            for s, h in speed.items()
+        },
         "speed_edges": next(iter(speed.values())).edges.tolist() if speed else [],
     }

@@ -45,9 +45,12 @@ def run(ctx: StageContext) -> dict[str, Any]:
     version = summary["store_version"]
     png = ctx.summaries / f"curate_histograms_v{version}.png"
     counts = summary.get("store_counts") or {}
-    histogram_png(all_histograms(ClipStore(root), version), png,
-                  f"store version {version}: {counts.get('accepted', '?')} accepted of "
-                  f"{counts.get('ok', '?')} clips, {counts.get('mirrored', 0)} mirrored")  # fmt: skip
+    histogram_png(
+        all_histograms(ClipStore(root), version),
+        png,
+        f"store version {version}: {counts.get('accepted', '?')} accepted of "
+        f"{counts.get('ok', '?')} clips, {counts.get('mirrored', 0)} mirrored",
+    )
     summary["histogram_png"] = str(png)
     return summary
 

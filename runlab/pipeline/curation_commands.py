@@ -27,18 +27,20 @@ def raw_command(root_pos: np.ndarray, root_quat: np.ndarray, fps: float) -> np.n
 
 
 def describe(settings: dict[str, Any]) -> str:
-    return (f"butterworth order {settings['order']} cutoff {settings['cutoff_hz']} Hz, "
-            f"forward-backward (zero phase), odd padding {settings['pad_s']} s")  # fmt: skip
+    return (
+        f"butterworth order {settings['order']} cutoff {settings['cutoff_hz']} Hz, "
+        f"forward-backward (zero phase), odd padding {settings['pad_s']} s"
+    )
 
 
-def smooth_command(command: np.ndarray, fps: float, settings: dict[str, Any]) -> tuple[
-    np.ndarray, str
-]:  # fmt: skip
+def smooth_command(
+    command: np.ndarray, fps: float, settings: dict[str, Any]
+) -> tuple[np.ndarray, str]:
     """Zero-phase low-pass of the labels and a description of what was done."""
     command = np.asarray(command, dtype=np.float64)
     n = command.shape[0]
     sos = butter(int(settings["order"]), float(settings["cutoff_hz"]), fs=fps, output="sos")
-    pad = min(int(round(float(settings["pad_s"]) * fps)), n - 1)
+    pad = min(round(float(settings["pad_s"]) * fps), n - 1)
     if n < 2 * int(settings["order"]) + 2 or pad < 1:
         return command.copy(), "raw (clip too short to filter)"
     return sosfiltfilt(sos, command, axis=0, padtype="odd", padlen=pad), describe(settings)

@@ -50,8 +50,10 @@ class CurateConfig:
 
     @property
     def metric_rules(self) -> list[MetricRule]:
-        return [MetricRule(r["column"], r.get("max"), r.get("min"))
-                for r in self.reject.get("metric", [])]  # fmt: skip
+        return [
+            MetricRule(r["column"], r.get("max"), r.get("min"))
+            for r in self.reject.get("metric", [])
+        ]
 
 
 def _set(raw: dict[str, Any], dotted: str, value: Any) -> None:
@@ -78,13 +80,15 @@ def validate(raw: dict[str, Any]) -> None:
     columns = set(CLIPS_SCHEMA.names)
     for rule in raw["reject"].get("metric", []):
         if rule.get("column") not in columns:
-            raise ConfigError(f"[[reject.metric]] column {rule.get('column')!r} is not a clips column")
+            raise ConfigError(
+                f"[[reject.metric]] column {rule.get('column')!r} is not a clips column"
+            )
         if rule.get("max") is None and rule.get("min") is None:
             raise ConfigError(f"[[reject.metric]] {rule['column']}: give max and/or min")
     c = raw["classify"]
     if not 0 < c["run_max_duty"] < c["stand_min_duty"] <= 1:
         raise ConfigError("[classify] need 0 < run_max_duty < stand_min_duty <= 1")
-    if not 0 < float(raw["command"]["cutoff_hz"]):
+    if not float(raw["command"]["cutoff_hz"]) > 0:
         raise ConfigError("[command] cutoff_hz must be positive")
 
 

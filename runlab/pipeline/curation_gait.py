@@ -76,8 +76,11 @@ def merge_short(labels: np.ndarray, min_frames: int) -> np.ndarray:
             break
         left = segs[i - 1] if i > 0 else None
         right = segs[i + 1] if i + 1 < len(segs) else None
-        into = left if right is None or (left is not None and
-                                         left[2] - left[1] >= right[2] - right[1]) else right  # fmt: skip
+        into = (
+            left
+            if right is None or (left is not None and left[2] - left[1] >= right[2] - right[1])
+            else right
+        )
         segs[i][0] = into[0]
         merged: list[list[int]] = []
         for seg in segs:
@@ -92,18 +95,24 @@ def merge_short(labels: np.ndarray, min_frames: int) -> np.ndarray:
     return out
 
 
-def classify(speed: np.ndarray, contact: np.ndarray, fps: float, cfg: dict[str, Any]
-             ) -> GaitSummary:  # fmt: skip
+def classify(
+    speed: np.ndarray, contact: np.ndarray, fps: float, cfg: dict[str, Any]
+) -> GaitSummary:
     """Classes of one clip from its smoothed speed (T,) and foot contact (T, 2)."""
     cycle = gait_cycle(contact, fps, cfg["min_cycle_s"], cfg["max_cycle_s"])
-    window = int(round((cycle or cfg["default_cycle_s"]) * fps))
+    window = round((cycle or cfg["default_cycle_s"]) * fps)
     duty = duty_factor(contact, window)
-    labels = merge_short(frame_labels(speed, duty, cfg), int(round(cfg["min_segment_s"] * fps)))
+    labels = merge_short(frame_labels(speed, duty, cfg), round(cfg["min_segment_s"] * fps))
     segments = [
-        {"start": s, "stop": e, "motion_class": NAMES[label],
-         "speed_mean": float(speed[s:e].mean()), "duty_factor": float(duty[s:e].mean())}
+        {
+            "start": s,
+            "stop": e,
+            "motion_class": NAMES[label],
+            "speed_mean": float(speed[s:e].mean()),
+            "duty_factor": float(duty[s:e].mean()),
+        }
         for label, s, e in runs(labels)
-    ]  # fmt: skip
+    ]
     n = max(labels.size, 1)
     shares = {NAMES[k]: float((labels == k).sum() / n) for k in range(3)}
     top = max(shares, key=lambda k: shares[k])

@@ -36,8 +36,9 @@ def body_permutation(roles: tuple[str, ...] | list[str]) -> np.ndarray:
     return np.array([roles.index(mirror_name(r)) for r in roles])
 
 
-def mirror_columns(cols: dict[str, np.ndarray], g1: G1, body_perm: np.ndarray
-                   ) -> dict[str, np.ndarray]:  # fmt: skip
+def mirror_columns(
+    cols: dict[str, np.ndarray], g1: G1, body_perm: np.ndarray
+) -> dict[str, np.ndarray]:
     """The mirrored frame columns of one clip (same keys as ``cols``)."""
     n = cols["joint_pos"].shape[0]
     body = cols["body_pos"].reshape(n, -1, 3)
@@ -62,8 +63,9 @@ def joint_limit_violation_pct(joint_pos: np.ndarray, g1: G1) -> float:
     return float(outside.any(axis=1).mean() * 100.0) if joint_pos.size else 0.0
 
 
-def mirror_row(row: dict[str, Any], mirrored_joints: np.ndarray, g1: G1, suffix: str
-               ) -> dict[str, Any]:  # fmt: skip
+def mirror_row(
+    row: dict[str, Any], mirrored_joints: np.ndarray, g1: G1, suffix: str
+) -> dict[str, Any]:
     """The clip row of a mirrored copy: linked to its original, limits re-measured (a mirrored
     pose may leave an asymmetric joint range even when the original did not)."""
     out = dict(row)

@@ -49,11 +49,15 @@ class ClipIK:
         cfg = config.section("ik")
         self.model = mujoco.MjModel.from_xml_path(str(resolve_model_path(cfg["model_entry"])))
         self.configuration = mink.Configuration(self.model)
+        # Bodies with no cost still take part in the scale fit and the metrics, but cost no IK time.
+        self.active = [
+            i for i, b in enumerate(config.bodies) if b.position_cost or b.orientation_cost
+        ]
         self.tasks = [
             mink.FrameTask(b.robot, "body", b.position_cost, b.orientation_cost, lm_damping=1.0)
-            for b in config.bodies
+            for b in (config.bodies[i] for i in self.active)
         ]
-        self.base_costs = np.array([b.position_cost for b in config.bodies])
+        self.base_costs = np.array([config.bodies[i].position_cost for i in self.active])
         self.posture = mink.PostureTask(self.model, cost=cfg["posture_cost"])
         self.posture.set_target(g1.default_qpos(cfg["posture_pose"]))
         coll = cfg["collision"]
@@ -72,10 +76,15 @@ class ClipIK:
             ),
             FloorLimit(
                 self.model,
-                {g1.key_bodies[f"{side}_ankle"]: g1.sole_points[side] for side in ("left", "right")},
+                {
+                    g1.key_bodies[f"{side}_ankle"]: g1.sole_points[side]
+                    for side in ("left", "right")
+                },
             ),
         ]
-        self.feet = {side: i for i, b in enumerate(config.bodies) if (side := b.foot)}
+        self.feet = {
+            b.foot: i for i, b in enumerate(config.bodies[j] for j in self.active) if b.foot
+        }
 
     def _too_close(self) -> bool:
         bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
@@ -105,7 +114,7 @@ class ClipIK:
         iter_time = 0.0
         start = time.perf_counter()
         for t in range(n):
-            for i, task in enumerate(self.tasks):
+            for task, i in zip(self.tasks, self.active, strict=True):
                 task.set_target(mink.SE3(wxyz_xyz=poses[t, i]))
             for s, side in enumerate(("left", "right")):
                 boost = 2.0 if targets.contacts[t, s] else 1.0

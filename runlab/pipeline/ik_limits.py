@@ -28,7 +28,9 @@ class FloorLimit(Limit):
     cannot dig a heel or a toe into the ground while the IK follows the human's foot orientation.
     """
 
-    def __init__(self, model: mujoco.MjModel, sole_points: dict[str, np.ndarray], height: float = 0.0):
+    def __init__(
+        self, model: mujoco.MjModel, sole_points: dict[str, np.ndarray], height: float = 0.0
+    ):
         self.model = model
         self.height = height
         self.points: list[tuple[int, np.ndarray]] = []

@@ -76,7 +76,9 @@ def contact_slip_speed(kin: MotionKinematics, contact: np.ndarray) -> np.ndarray
     pts = kin.sole_points  # (T, 2, P, 3)
     lowest = np.argmin(pts[:-1, ..., 2], axis=-1)  # (T-1, 2)
     idx = lowest[..., None, None]
-    step = np.take_along_axis(pts[1:], idx, 2)[:, :, 0] - np.take_along_axis(pts[:-1], idx, 2)[:, :, 0]
+    step = (
+        np.take_along_axis(pts[1:], idx, 2)[:, :, 0] - np.take_along_axis(pts[:-1], idx, 2)[:, :, 0]
+    )
     speed = np.linalg.norm(step[..., :2], axis=-1) * kin.fps
     both = contact[1:] & contact[:-1]
     return speed[both]

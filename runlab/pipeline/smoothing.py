@@ -11,10 +11,12 @@ def lowpass(x: np.ndarray, fps: float, cutoff_hz: float, order: int = 2) -> np.n
     if cutoff_hz <= 0 or cutoff_hz >= fps / 2:
         return x.copy()
     sos = butter(order, cutoff_hz, fs=fps, output="sos")
-    padlen = min(3 * (2 * len(sos) + 1), x.shape[0] - 1)
+    # Mirror (even) padding over half a second: an odd extension would carry a fast end-of-clip
+    # motion straight through the filter; the mirror lets the filter settle it like the interior.
+    padlen = min(int(fps // 2), x.shape[0] - 1)
     if padlen < 1:
         return x.copy()
-    return sosfiltfilt(sos, x, axis=0, padlen=padlen)
+    return sosfiltfilt(sos, x, axis=0, padtype="even", padlen=padlen)
 
 
 def smooth_qpos(

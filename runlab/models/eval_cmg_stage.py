@@ -1,0 +1,187 @@
+"""The ``eval-cmg`` stage: every metric of METRICS.md for every generator and seed of a
+``train-cmg`` run, as ``metrics.json``, ``report.md`` and PNG plots under
+``<data>/runs/eval-cmg/<run name>/``."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Group
+from rich.table import Table
+
+from runlab.paths import runs_dir
+from runlab.stages import StageContext
+
+
+def find_run(ctx: StageContext) -> Path:
+    """``--run`` (a folder or a run name), else the run of the last train-cmg summary."""
+    given = ctx.options.get("run")
+    base = runs_dir(ctx.data_root, "train-cmg")
+    if given:
+        path = Path(given) if Path(given).is_dir() else base / given
+    else:
+        summary = ctx.summary_path("train-cmg")
+        if not summary.is_file():
+            raise FileNotFoundError(
+                f"no train-cmg summary at {summary}: run "
+                "`python workflow.py train-cmg` or pass --run"
+            )
+        path = Path(json.loads(summary.read_text())["run_dir"])
+    if not (path / "run.json").is_file():
+        raise FileNotFoundError(f"{path} is not a train-cmg run (no run.json)")
+    return path
+
+
+def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
+    """The acceptance checks of issue 5, on the CMG's seed means."""
+    if "cmg" not in results["generators"]:
+        return []
+    agg = results["generators"]["cmg"]["aggregate"]
+    per = results["generators"]["cmg"]["per_seed"]
+    ratio = agg["FD_frame / floor"]["mean"]
+    n = per[0]["fd_frame"]["n"]
+    div = max(m["stability"]["standing"]["divergence_rate"] for m in per)
+    frz = [m["stability"]["standing"]["freeze_rate"] for m in per]
+    frz_max = max((f for f in frz if f == f), default=float("nan"))
+    slope = agg["cadence slope"]["mean"]
+    trans = agg["walk-run transition"]
+    return [
+        {
+            "name": "FD_frame within 3x its floor",
+            "ok": bool(ratio <= 3.0),
+            "detail": f"ratio {ratio:.2f} at N = {n}",
+        },
+        {
+            "name": "no divergence from standing, any grid command",
+            "ok": bool(div == 0.0),
+            "detail": f"worst seed {div:.3f}",
+        },
+        {
+            "name": "no freeze from standing, any judged grid command",
+            "ok": bool(frz_max == 0.0),
+            "detail": f"worst seed {frz_max:.3f}",
+        },
+        {
+            "name": "cadence rises with commanded speed",
+            "ok": bool(slope > 0),
+            "detail": f"slope {slope:.1f} spm per m/s",
+        },
+        {
+            "name": "walk-run transition between 1.5 and 2.5 m/s",
+            "ok": bool(trans["finite"] == trans["seeds"] and 1.5 <= trans["mean"] <= 2.5),
+            "detail": f"{trans['mean']:.2f} m/s ({trans['finite']}/{trans['seeds']} seeds cross)",
+        },
+    ]
+
+
+def run(ctx: StageContext) -> dict[str, Any]:
+    import torch
+
+    from runlab.models.checkpoint import load_generator
+    from runlab.models.config import apply_overrides, config_from_raw
+    from runlab.models.eval_cmg import build_reference, evaluate_generator
+    from runlab.models.plots import write_plots
+    from runlab.models.report import aggregate, markdown
+    from runlab.models.store_adapter import load_store_split
+    from runlab.models.train_cmg_stage import parse_seeds
+    from runlab.robot import load_g1
+
+    started = time.time()
+    run_dir = find_run(ctx)
+    info = json.loads((run_dir / "run.json").read_text())
+    opts = ctx.options
+    cfg = config_from_raw(apply_overrides(info["config_values"], opts.get("set") or []))
+    torch.set_num_threads(cfg.train.threads)
+    version = opts.get("store_version")
+    version = info["store_version"] if version is None else version
+    split = load_store_split(
+        info["store"],
+        version,
+        accepted_only=cfg.data.accepted_only,
+        command_lowpass_s=cfg.data.command_lowpass_s,
+    )
+    g1 = load_g1()
+    ref = build_reference(split, cfg, g1)
+    wanted = parse_seeds(opts.get("seeds"))
+    per_kind: dict[str, list[dict[str, Any]]] = {}
+    ramps: dict[str, Any] = {}
+    for entry in info["generators"]:
+        if wanted and entry["seed"] not in wanted:
+            continue
+        gen = load_generator(run_dir / entry["path"])
+        metrics, arrays = evaluate_generator(gen, ref, cfg, g1, seed=entry["seed"])
+        per_kind.setdefault(entry["kind"], []).append({"seed": entry["seed"], **metrics})
+        ramps.setdefault(entry["kind"], arrays["ramp"])
+    out = runs_dir(ctx.data_root, "eval-cmg") / info["run"]
+    results: dict[str, Any] = {
+        "stage": "eval-cmg",
+        "run": info["run"],
+        "train_run_dir": str(run_dir),
+        "store": info["store"],
+        "store_version": split.test.source["store_version"],
+        "test": split.counts()["test"],
+        "test_clips": [c.clip_id for c in split.test.clips],
+        "generators": {
+            k: {"seeds": [m["seed"] for m in v], "aggregate": aggregate(v), "per_seed": v}
+            for k, v in per_kind.items()
+        },
+        "reference_gait": ref.gait,
+        "overrides": list(opts.get("set") or []),
+    }
+    results["checks"] = checks(results)
+    results["plots"] = write_plots(results, ramps, out / "plots")
+    results["seconds"] = round(time.time() - started, 1)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(results, indent=2, sort_keys=True, default=str))
+    (out / "report.md").write_text(markdown(results))
+    (out / "run.json").write_text(
+        json.dumps(
+            {
+                "stage": "eval-cmg",
+                "train_run": str(run_dir),
+                "store": info["store"],
+                "store_version": results["store_version"],
+                "config_hash": cfg.hash,
+                "overrides": results["overrides"],
+                "seconds": results["seconds"],
+            },
+            indent=2,
+        )
+    )
+    return {
+        "out_dir": str(out),
+        "report": str(out / "report.md"),
+        "run": info["run"],
+        "store_version": results["store_version"],
+        "seconds": results["seconds"],
+        "checks": results["checks"],
+        "plots": results["plots"],
+        "table": {k: v["aggregate"] for k, v in results["generators"].items()},
+        "fd_frame_n": {
+            k: v["per_seed"][0]["fd_frame"]["n"] for k, v in results["generators"].items()
+        },
+    }
+
+
+def render(summary: dict[str, Any]):
+    from runlab.models.report import ROWS
+
+    kinds = list(summary["table"])
+    table = Table(title=f"eval-cmg (store v{summary['store_version']}) → {summary['report']}")
+    table.add_column("metric")
+    for k in kinds:
+        table.add_column(k)
+    for label, _, fmt, unit in ROWS:
+        cells = []
+        for k in kinds:
+            a = summary["table"][k][label]
+            cells.append("n/a" if a["finite"] == 0 else f"{a['mean']:{fmt}} ± {a['std']:{fmt}}")
+        table.add_row(f"{label} {unit}".strip(), *cells)
+    parts: list[Any] = [table, f"FD N: {summary['fd_frame_n']}"]
+    for c in summary["checks"]:
+        mark = "[green]ok[/green]" if c["ok"] else "[red]no[/red]"
+        parts.append(f"{mark} {c['name']}: {c['detail']}")
+    return Group(*parts)

@@ -1,0 +1,127 @@
+"""Aggregation over seeds and the Markdown comparison table of ``eval-cmg``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+# (label, path into one generator's metrics, format, unit)
+ROWS: tuple[tuple[str, tuple[str, ...], str, str], ...] = (
+    ("FD_frame", ("fd_frame", "fd"), ".3f", ""),
+    ("FD_frame floor", ("fd_frame", "floor"), ".3f", ""),
+    ("FD_frame / floor", ("fd_frame", "ratio"), ".2f", "×"),
+    ("FD_win", ("fd_win", "fd"), ".2f", ""),
+    ("FD_win floor", ("fd_win", "floor"), ".2f", ""),
+    ("L_rec h=1", ("l_rec", "h1"), ".2e", "rad²"),
+    ("L_rec h=10", ("l_rec", "h10"), ".2e", "rad²"),
+    ("L_rec h=100", ("l_rec", "h100"), ".2e", "rad²"),
+    ("divergence (standing)", ("stability", "standing", "divergence_rate"), ".3f", ""),
+    ("divergence (test starts)", ("stability", "test", "divergence_rate"), ".3f", ""),
+    ("freeze (standing)", ("stability", "standing", "freeze_rate"), ".3f", ""),
+    ("freeze (test starts)", ("stability", "test", "freeze_rate"), ".3f", ""),
+    ("drift FD_win 50-60 s vs 5-15 s", ("stability", "drift", "fd"), ".2f", ""),
+    ("drift floor", ("stability", "drift", "floor"), ".2f", ""),
+    ("cadence slope", ("gait", "cadence_slope_spm_per_m_s"), ".1f", "spm per m/s"),
+    ("walk-run transition", ("gait", "transition_speed"), ".2f", "m/s"),
+    ("anti-phase", ("gait", "anti_phase_mean"), ".3f", ""),
+    ("implied speed MAE (vx ≥ 0.5)", ("gait", "implied_speed_mae"), ".2f", "m/s"),
+)
+N_ROWS = (
+    ("FD_frame N", ("fd_frame", "n")),
+    ("FD_win N", ("fd_win", "n")),
+    ("drift N", ("stability", "drift", "n")),
+    ("L_rec segments", ("l_rec", "segments")),
+    ("L_rec cells used / skipped", ("l_rec", "cells_used")),
+)
+
+
+def dig(d: dict[str, Any], path: tuple[str, ...]) -> Any:
+    for key in path:
+        if not isinstance(d, dict) or key not in d:
+            return None
+        d = d[key]
+    return d
+
+
+def mean_std(values: list[Any]) -> dict[str, Any]:
+    xs = np.array([float(v) for v in values if v is not None], dtype=float)
+    finite = xs[np.isfinite(xs)]
+    return {
+        "mean": float(finite.mean()) if finite.size else float("nan"),
+        "std": float(finite.std(ddof=1)) if finite.size > 1 else 0.0,
+        "seeds": int(xs.size),
+        "finite": int(finite.size),
+    }
+
+
+def aggregate(per_seed: list[dict[str, Any]]) -> dict[str, Any]:
+    return {label: mean_std([dig(m, path) for m in per_seed]) for label, path, _, _ in ROWS}
+
+
+def _cell(agg: dict[str, Any], fmt: str) -> str:
+    if agg["finite"] == 0:
+        return "n/a"
+    text = f"{agg['mean']:{fmt}} ± {agg['std']:{fmt}}"
+    return text if agg["finite"] == agg["seeds"] else f"{text} ({agg['finite']}/{agg['seeds']})"
+
+
+def markdown(results: dict[str, Any]) -> str:
+    kinds = list(results["generators"])
+    lines = [
+        f"# CMG evaluation — store version {results['store_version']}",
+        "",
+        f"Run `{results['run']}`; test split: {results['test']['clips']} clips, "
+        f"{results['test']['frames']} frames. Mean ± std over seeds "
+        + ", ".join(f"{k}: {results['generators'][k]['seeds']}" for k in kinds)
+        + ".",
+        "",
+        "| metric | " + " | ".join(kinds) + " | unit |",
+        "|---|" + "---|" * len(kinds) + "---|",
+    ]
+    for label, _, fmt, unit in ROWS:
+        cells = [_cell(results["generators"][k]["aggregate"][label], fmt) for k in kinds]
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {unit} |")
+    for label, path in N_ROWS:
+        cells = []
+        for k in kinds:
+            vals = {dig(m, path) for m in results["generators"][k]["per_seed"]}
+            if label.startswith("L_rec cells"):
+                m0 = results["generators"][k]["per_seed"][0]
+                vals = {
+                    f"{dig(m0, ('l_rec', 'cells_used'))} / {dig(m0, ('l_rec', 'cells_skipped'))}"
+                }
+            cells.append(", ".join(str(v) for v in sorted(vals, key=str)))
+        lines.append(f"| {label} | " + " | ".join(cells) + " | |")
+    ref = results["reference_gait"]
+    lines += [
+        "",
+        "## Reference data gait (all splits, steady 4 s windows)",
+        "",
+        "| vx m/s | " + " | ".join(f"{v:g}" for v in ref["vx"]) + " |",
+        "|---|" + "---|" * len(ref["vx"]),
+    ]
+    for key in ("cadence", "duty", "world_duty", "anti_phase", "implied_speed"):
+        lines.append(
+            f"| {key} | "
+            + " | ".join("-" if not np.isfinite(v) else f"{v:.2f}" for v in ref[key])
+            + " |"
+        )
+    lines += [
+        "",
+        f"Reference walk-run transition: {ref['transition_speed']:.2f} m/s (fixed-base "
+        f"estimator), {ref['transition_speed_world']:.2f} m/s (world sole heights).",
+        "",
+        "## Checks (issue 5)",
+        "",
+    ]
+    for c in results["checks"]:
+        lines.append(f"- [{'x' if c['ok'] else ' '}] {c['name']}: {c['detail']}")
+    lines += [
+        "",
+        "Definitions: docs/METRICS.md. Duty factor and implied speed of generated motion "
+        "come from fixed-base Pinocchio foot kinematics (runlab/models/gait_metrics.py); "
+        "the reference table shows the same estimator next to the world-frame duty.",
+        "",
+    ]
+    return "\n".join(lines)

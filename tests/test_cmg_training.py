@@ -1,0 +1,143 @@
+"""Training: scheduled sampling feeds predictions back, schedules, sampler, exact resume."""
+
+from __future__ import annotations
+
+import itertools
+
+import torch
+
+from runlab.models.cmg import CMG
+from runlab.models.config import CMGModelConfig, ScheduleConfig, TrainConfig, load_cmg_config
+from runlab.models.data import make_windows, split_clips
+from runlab.models.schedule import lr_factor, phase_name, student_probability
+from runlab.models.synthetic import synthetic_clips
+from runlab.models.train_cmg import Trainer, rollout_loss, window_sampler
+
+TINY = [
+    "model.hidden=16",
+    "model.experts=2",
+    "model.gate_hidden=8",
+    "baseline.hidden=16",
+    "baseline.latent=4",
+    "train.epochs=3",
+    "train.iterations_per_epoch=3",
+    "train.batch_size=16",
+    "train.rollout=3",
+    "train.val_windows=16",
+    "train.warmup_epochs=1",
+    "train.schedule.teacher_epochs=1",
+    "train.schedule.ramp_epochs=1",
+]
+
+
+def _model_and_windows():
+    torch.manual_seed(0)
+    model = CMG(CMGModelConfig(hidden=16, experts=2, gate_hidden=8))
+    m = torch.randn(5, 4, 58)
+    c = torch.rand(5, 4, 3)
+    return model, m, c
+
+
+def test_student_mode_feeds_predictions_back():
+    model, m, c = _model_and_windows()
+    seen: list[torch.Tensor] = []
+    rollout_loss(model, m, c, 1.0, record=seen)
+    with torch.no_grad():
+        first = model(m[:, 0], c[:, 0])
+        second = model(first, c[:, 1])
+    torch.testing.assert_close(seen[1], first)
+    torch.testing.assert_close(seen[2], second)
+    assert not torch.allclose(seen[1], m[:, 1])
+
+
+def test_teacher_mode_feeds_ground_truth():
+    model, m, c = _model_and_windows()
+    seen: list[torch.Tensor] = []
+    rollout_loss(model, m, c, 0.0, record=seen)
+    for k in range(3):
+        torch.testing.assert_close(seen[k], m[:, k])
+
+
+def test_student_loss_differs_and_gradient_flows_through_feedback():
+    model, m, c = _model_and_windows()
+    teacher, _ = rollout_loss(model, m, c, 0.0)
+    student, _ = rollout_loss(model, m, c, 1.0)
+    assert abs(teacher.item() - student.item()) > 1e-6
+    m0 = m.clone().requires_grad_(True)
+    loss, _ = rollout_loss(model, m0, c, 1.0)
+    loss.backward()
+    assert m0.grad[:, 0].abs().sum() > 0  # step 0's input reaches later steps' losses
+    # in student mode later ground-truth frames are targets only, never inputs
+    other = m.clone()
+    other[:, 1:] = torch.randn_like(other[:, 1:])
+    a: list[torch.Tensor] = []
+    b: list[torch.Tensor] = []
+    rollout_loss(model, m, c, 1.0, record=a)
+    rollout_loss(model, other, c, 1.0, record=b)
+    for x, y in zip(a, b, strict=True):
+        torch.testing.assert_close(x, y)
+
+
+def test_mixed_mode_uses_both():
+    model, m, c = _model_and_windows()
+    m = m.repeat(40, 1, 1)
+    c = c.repeat(40, 1, 1)
+    seen: list[torch.Tensor] = []
+    rollout_loss(model, m, c, 0.5, generator=torch.Generator().manual_seed(0), record=seen)
+    from_truth = (seen[1] == m[:, 1]).all(dim=1).float().mean().item()
+    assert 0.3 < from_truth < 0.7
+
+
+def test_schedules():
+    s = ScheduleConfig(teacher_epochs=2, ramp_epochs=4, final_student_prob=1.0)
+    probs = [student_probability(e, s) for e in range(8)]
+    assert probs[:2] == [0.0, 0.0] and probs[-1] == 1.0
+    assert all(b >= a for a, b in itertools.pairwise(probs))
+    assert [phase_name(e, s) for e in (0, 3, 7)] == ["teacher", "scheduled", "student"]
+    t = TrainConfig(epochs=10, iterations_per_epoch=10, warmup_epochs=1, lr_min_ratio=0.1)
+    factors = [lr_factor(i, t) for i in range(100)]
+    assert max(factors) <= 1.0 and min(factors[10:]) >= 0.1 - 1e-12
+    assert factors[9] == 1.0 and factors[-1] < 0.15
+
+
+def test_weighted_sampler_flattens_speeds():
+    data = synthetic_clips(10, duration=6.0)
+    windows = make_windows(data, 5)
+    sampler = window_sampler(windows, TrainConfig(), seed=0)
+    report = sampler.report(n_draws=20_000)
+    assert report.ratio_after_sampled > report.ratio_before
+
+
+def _trainer(tmp_path, name):
+    cfg = load_cmg_config("cmg.toml", TINY)
+    split = split_clips(synthetic_clips(12, duration=4.0), seed=0)
+    return Trainer("cmg", cfg, split, 0, tmp_path / name, progress=False)
+
+
+def test_resume_reproduces_the_uninterrupted_run(tmp_path):
+    straight = _trainer(tmp_path, "straight")
+    straight.fit()
+    interrupted = _trainer(tmp_path, "resumed")
+    interrupted.fit(stop_after=1)
+    resumed = _trainer(tmp_path, "resumed")  # a fresh process: everything from last.pt
+    result = resumed.fit(resume=True)
+    assert result.resumed_from == 1
+    for (name, a), (_, b) in zip(
+        straight.model.state_dict().items(), resumed.model.state_dict().items(), strict=True
+    ):
+        assert torch.equal(a, b), name
+    assert straight.history == resumed.history
+    assert (
+        straight.optimizer.state_dict()["state"][0]["step"]
+        == resumed.optimizer.state_dict()["state"][0]["step"]
+    )
+
+
+def test_generator_checkpoint_loads_weights_only(tmp_path):
+    from runlab.models.checkpoint import load_generator
+
+    trainer = _trainer(tmp_path, "ckpt")
+    trainer.fit()
+    gen = load_generator(trainer.generator_path)
+    assert gen.kind == "cmg" and gen.standing.shape == (58,)
+    assert gen.meta["epoch"] >= 1

@@ -1,0 +1,100 @@
+"""Every supported source format through the same retarget stage into one store."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runlab.datasets.store import ClipStore
+from runlab.paths import body_models_dir, fixtures_dir
+from runlab.pipeline.amass import read_amass
+from runlab.pipeline.batch import run_retarget
+from runlab.pipeline.formats import read_robot_motion, write_robot_motion
+from runlab.pipeline.retarget_config import load_retarget_config
+
+
+def _smplx_stageii(src: Path, out: Path, frames: int = 240) -> None:
+    """An SMPL-H fixture rewritten in AMASS's SMPL-X layout (separate parts, 10 betas)."""
+    m = read_amass(src)
+    rot = m.rotations[:frames].reshape(frames, -1)
+    body = rot[:, 3:66]
+    np.savez(
+        out,
+        root_orient=rot[:, :3], pose_body=body, pose_hand=np.zeros((frames, 90)),
+        pose_jaw=np.zeros((frames, 3)), pose_eye=np.zeros((frames, 6)),
+        poses=np.concatenate([rot[:, :66], np.zeros((frames, 99))], axis=1),
+        trans=m.trans[:frames], betas=m.betas[:10], num_betas=np.array(10),
+        gender=np.array(m.gender), surface_model_type=np.array("smplx"),
+        mocap_frame_rate=np.array(m.fps),
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def mixed_store(tmp_path_factory, small_data):
+    """AMASS SMPL-H and SMPL-X clips, then their G1 results re-imported as CSV and mjlab npz."""
+    root = tmp_path_factory.mktemp("mixed")
+    src = root / "src" / "S01"
+    src.mkdir(parents=True)
+    (walk,) = fixtures_dir(small_data).rglob("side_step_left_poses.npz")
+    shutil.copy(walk, src / "side_step_left_poses.npz")
+    _smplx_stageii(walk, src / "side_step_smplx_stageii.npz")
+    config = load_retarget_config()
+    models = body_models_dir(small_data)
+    human = run_retarget(src.parent, root / "store", config, models, True, progress=False)
+    store = ClipStore(root / "store")
+    g1_src = root / "g1"
+    g1_src.mkdir()
+    from runlab.pipeline.robot_motion import RobotMotion
+    from runlab.robot import load_g1
+
+    frames = store.frames().to_pydict()
+    ids = np.array(frames["clip_id"])
+    sel = ids == "S01/side_step_left"
+    motion = RobotMotion(
+        Path("side_step_left"), "amass-smplh", 50.0,
+        np.array(frames["root_pos"])[sel], np.array(frames["root_quat"])[sel],
+        np.array(frames["joint_pos"])[sel], load_g1().joint_names,
+    )  # fmt: skip
+    write_robot_motion(motion, g1_src / "walk_g1.csv")
+    write_robot_motion(motion, g1_src / "walk_g1.npz")
+    robot = run_retarget(g1_src, root / "store", config, models, True, progress=False)
+    return human, robot, store, motion
+
+
+def test_smplh_and_smplx_sources_are_retargeted_with_the_synthetic_model(mixed_store):
+    human, _, store, _ = mixed_store
+    assert human["counts"]["retargeted"] == 2, human["failed"]
+    assert human["body_models"] == "synthetic"
+    rows = {r["clip_id"]: r for r in store.clips().to_pylist()}
+    assert rows["S01/side_step_smplx"]["source_format"] == "amass-smplx"
+    assert rows["S01/side_step_smplx"]["body_model"] == "synthetic"
+    assert rows["S01/side_step_smplx"]["q_penetration_pct"] == 0.0
+
+
+def test_retargeted_g1_files_skip_ik_but_get_metrics(mixed_store):
+    _, robot, store, _motion = mixed_store
+    assert robot["counts"]["retargeted"] == 2, robot["failed"]
+    rows = {r["clip_id"]: r for r in store.clips().to_pylist()}
+    assert {"walk_g1_csv", "walk_g1_npz"} <= set(rows)
+    formats = sorted(
+        r["source_format"] for r in rows.values() if r["clip_id"].startswith("walk_g1")
+    )
+    assert formats == ["lafan1-csv", "mjlab-npz"]
+    for r in rows.values():
+        if r["clip_id"].startswith("walk_g1"):
+            assert r["q_keypoint_error_mm"] is None  # no human targets to compare with
+            assert r["q_foot_skate_cm_s"] < 2.0 and r["q_joint_limit_violation_pct"] == 0.0
+
+
+def test_imported_motion_matches_what_was_exported(mixed_store, tmp_path):
+    _, _, _, motion = mixed_store
+    for suffix in ("csv", "npz"):
+        path = tmp_path / f"m.{suffix}"
+        write_robot_motion(motion, path)
+        back = read_robot_motion(path)
+        np.testing.assert_allclose(back.joint_pos, motion.joint_pos, atol=1e-5)
+        np.testing.assert_allclose(np.abs(np.sum(back.root_quat * motion.root_quat, axis=1)), 1.0,
+                                   atol=1e-5)  # fmt: skip
