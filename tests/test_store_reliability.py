@@ -185,3 +185,41 @@ def test_reads_do_not_wait_for_a_writer(tmp_path):
     with store.lock():  # a writer holding the lock
         assert store.frames(0).num_rows == 100
         np.testing.assert_array_equal(store.clips(0)["n_frames"].to_numpy(), [50, 50])
+
+
+def test_a_conflicting_concurrent_commit_is_replanned_and_retried(tmp_path):
+    import pyarrow as pa
+    from deltalake import DeltaTable
+
+    from runlab.datasets import delta_log
+    from runlab.datasets.files import write_files
+    from runlab.datasets.store_config import load_store_config
+
+    cfg = load_store_config()
+    uri = tmp_path / "table"
+    data = pa.table({"clip_id": ["a"]})
+    files = write_files(uri, [data], cfg.write, "t")
+    delta_log.commit(
+        uri,
+        data.schema,
+        lambda _: delta_log.Transaction([f.add_action() for f in files]),
+        cfg.retry,
+    )
+    victim = delta_log.active_files(uri, 0)[files[0].path]
+    planned: list[int | None] = []
+
+    def plan(latest: int | None) -> delta_log.Transaction:
+        planned.append(latest)
+        if len(planned) == 1:  # another writer removes the same file after we planned
+            other = DeltaTable(str(uri))
+            other.create_write_transaction(
+                [victim.remove_action()], mode="append", schema=other.schema()
+            )
+        live = delta_log.active_files(uri, latest)
+        return delta_log.Transaction(
+            removes=[f.remove_action() for f in live.values()], metadata={"attempt": len(planned)}
+        )
+
+    version = delta_log.commit(uri, data.schema, plan, cfg.retry)
+    assert planned == [0, 1] and version == 2
+    assert delta_log.runlab_metadata(delta_log.commit_info(uri, 2))["attempt"] == 2

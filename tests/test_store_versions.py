@@ -197,3 +197,16 @@ def test_unknown_version_and_missing_store_are_clear(tmp_path):
     with pytest.raises(StoreError, match="no clip store"):
         empty.version_info()
     assert empty.clips().num_rows == 0
+
+
+def test_polars_scan_reads_a_version(store):
+    import polars as pl
+
+    _commit(store, "a", 3)
+    _commit(store, "b", 1, seed0=9)
+    per_clip = (
+        store.scan("frames", 0).group_by("clip_id").agg(pl.len().alias("n")).sort("clip_id")
+    ).collect()
+    assert per_clip["clip_id"].to_list() == ["a0", "a1", "a2"]
+    assert per_clip["n"].to_list() == [120, 127, 134]
+    assert store.scan("clips").collect().height == 4

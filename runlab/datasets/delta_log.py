@@ -186,7 +186,9 @@ def commit(
                     commit_properties=props,
                 )
             else:
-                table = DeltaTable(uri)
+                # The transaction is based on the version it was planned against, so Delta's
+                # conflict checker sees every commit that landed since.
+                table = DeltaTable(uri, version=latest)
                 table.create_write_transaction(
                     [*tx.adds, *tx.removes],
                     mode="append",

@@ -223,6 +223,16 @@ class ClipStore:
     def stats(self, version: int | str | None = None) -> pa.Table:
         return self._read("stats", version, None, None)
 
+    def scan(self, table: str = "frames", version: int | str | None = None):
+        """A polars LazyFrame over one table as of a store version (files integrity-checked
+        like every read), for analysis that should not load whole columns."""
+        import polars as pl
+
+        data = self.dataset(table, version)
+        if data is None:
+            return pl.from_arrow(EMPTY[table].empty_table()).lazy()
+        return pl.scan_pyarrow_dataset(data)
+
     def frames_schema(self) -> pa.Schema:
         """The frames table's schema, with joint and body names in its field metadata."""
         if not delta_log.is_table(self.frames_uri):

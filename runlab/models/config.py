@@ -109,7 +109,7 @@ class EvalConfig:
     freeze_min_data_std: float = 0.02  # rad: cells whose data barely moves are not judged
     drift_early_s: tuple[float, float] = (5.0, 15.0)
     drift_late_s: tuple[float, float] = (50.0, 60.0)
-    contact_band: float = 0.04  # m above the lowest sole level that still counts as stance
+    contact_band: float = 0.06  # m above the lowest sole level that still counts as stance
     ramp_peak: float = 2.5
     ramp_s: float = 20.0
     baseline_samples: int = 1

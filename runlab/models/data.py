@@ -28,7 +28,7 @@ class Clip:
     joint_pos: np.ndarray  # (T, 29) rad
     joint_vel: np.ndarray  # (T, 29) rad/s
     command: np.ndarray  # (T, 3) vx, vy, ωz in the heading frame
-    sole_height: np.ndarray | None = None  # (T, 2) world lowest sole point, if known
+    contact: np.ndarray | None = None  # (T, 2) source (human) foot contact 0/1, if known
     origin: str = ""  # the clip this one mirrors ("" for an original)
 
     def __post_init__(self) -> None:

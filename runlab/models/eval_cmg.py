@@ -15,7 +15,7 @@ import numpy as np
 from runlab.models.checkpoint import Generator
 from runlab.models.config import CMGConfig
 from runlab.models.data import ClipArrays, Split
-from runlab.models.gait_metrics import gait_stats, transition_speed, world_duty
+from runlab.models.gait_metrics import gait_stats, source_duty, transition_speed
 from runlab.models.metrics import (
     FeatureScale,
     block_halves,
@@ -66,20 +66,20 @@ def reference_gait(split: Split, cfg: CMGConfig, g1: G1, span_s: float = 4.0) ->
                 continue
             vx = float(c[:, 0].mean())
             st = gait_stats(clip.joint_pos[s : s + n], vx, g1, cfg.fps, cfg.eval.contact_band)
-            wd = world_duty(clip.sole_height[s : s + n]) if clip.sole_height is not None else None
+            wd = source_duty(clip.contact[s : s + n]) if clip.contact is not None else None
             rows.append((vx, st, wd))
     grid_vx = np.asarray(cfg.eval.grid_vx)
     out: dict[str, Any] = {"vx": grid_vx.tolist(), "windows": len(rows)}
-    for key in ("cadence", "duty", "anti_phase", "implied_speed", "world_duty"):
+    for key in ("cadence", "duty", "anti_phase", "implied_speed", "source_duty"):
         vals = []
         for v in grid_vx:
             sel = [r for r in rows if abs(r[0] - v) <= 0.125]
-            xs = [r[2] if key == "world_duty" else getattr(r[1], key) for r in sel]
+            xs = [r[2] if key == "source_duty" else getattr(r[1], key) for r in sel]
             xs = [x for x in xs if x is not None and np.isfinite(x)]
             vals.append(float(np.mean(xs)) if xs else float("nan"))
         out[key] = vals
     out["transition_speed"] = transition_speed(grid_vx, np.asarray(out["duty"]))
-    out["transition_speed_world"] = transition_speed(grid_vx, np.asarray(out["world_duty"]))
+    out["transition_speed_source"] = transition_speed(grid_vx, np.asarray(out["source_duty"]))
     return out
 
 

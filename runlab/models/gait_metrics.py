@@ -6,7 +6,9 @@ the pelvis fixed at the origin (Pinocchio, the same MJCF; only the two ankle-rol
 updated). A foot is in stance when its lowest sole point is within ``band`` of the lowest level any
 sole reaches over the surrounding stride (a rolling minimum) *and*, when the body is moving, it
 sweeps backwards relative to the pelvis. The same estimator is applied to the reference clips and
-reported next to their world-frame duty factor (from stored sole heights), which calibrates it.
+reported next to their duty factor from the source's foot contacts, which calibrates it: on the
+default fixtures a 6 cm band gives a mean bias of -0.015 and a mean absolute error of 0.042 over
+steady windows from 0.3 to 3 m/s (4 cm: -0.14; 8 cm: +0.06).
 """
 
 from __future__ import annotations
@@ -20,7 +22,6 @@ from scipy.ndimage import minimum_filter1d, uniform_filter1d
 from runlab.robot import G1
 
 LEFT_HIP_PITCH, RIGHT_HIP_PITCH = 0, 6
-WORLD_CONTACT_HEIGHT = 0.025  # METRICS.md foot-skate contact: sole height < 2.5 cm
 
 
 @dataclass(frozen=True)
@@ -62,11 +63,11 @@ def stance(track: FootTrack, fps: float, band: float, moving: bool) -> np.ndarra
 def stride_period(x: np.ndarray, fps: float, lo_s: float = 0.4, hi_s: float = 2.5) -> float:
     """First autocorrelation peak (≥ 0.5) with a lag in [lo_s, hi_s]; NaN when none (no gait)."""
     x = np.asarray(x, np.float64) - np.mean(x)
-    if x.size < int(2 * hi_s * fps) or np.std(x) < 1e-4:
+    if x.size < int(2 * lo_s * fps) + 2 or np.std(x) < 1e-4:
         return float("nan")
     ac = np.correlate(x, x, "full")[x.size - 1 :]
     ac = ac / ac[0]
-    lo, hi = int(lo_s * fps), min(int(hi_s * fps), x.size - 2)
+    lo, hi = int(lo_s * fps), min(int(hi_s * fps), x.size // 2)
     for k in range(max(lo, 1), hi):
         if ac[k] >= 0.5 and ac[k] >= ac[k - 1] and ac[k] >= ac[k + 1]:
             return k / fps
@@ -115,9 +116,10 @@ def gait_stats(
     )
 
 
-def world_duty(sole_height: np.ndarray) -> float:
-    """Duty factor of reference frames from their stored world sole heights."""
-    return float((sole_height < WORLD_CONTACT_HEIGHT).mean())
+def source_duty(contact: np.ndarray) -> float:
+    """Duty factor of reference frames from the source's own foot contacts (the fixtures' and
+    AMASS's ground truth, stored per frame)."""
+    return float((contact > 0.5).mean())
 
 
 def transition_speed(speeds: np.ndarray, duty: np.ndarray) -> float:

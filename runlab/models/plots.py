@@ -41,8 +41,8 @@ def _vs_speed(
         )
     ref = results["reference_gait"]
     ax.plot(ref["vx"], ref[key], "s--", color=COLORS["reference"], label="data (same estimator)")
-    if key == "duty" and np.isfinite(ref["world_duty"]).any():
-        ax.plot(ref["vx"], ref["world_duty"], "x:", color="gray", label="data (world soles)")
+    if key == "duty" and np.isfinite(ref["source_duty"]).any():
+        ax.plot(ref["vx"], ref["source_duty"], "x:", color="gray", label="data (source contacts)")
     if hline is not None:
         ax.axhline(hline, color="gray", lw=0.8)
     ax.set_xlabel("commanded vx (m/s)")

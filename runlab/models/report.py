@@ -101,7 +101,7 @@ def markdown(results: dict[str, Any]) -> str:
         "| vx m/s | " + " | ".join(f"{v:g}" for v in ref["vx"]) + " |",
         "|---|" + "---|" * len(ref["vx"]),
     ]
-    for key in ("cadence", "duty", "world_duty", "anti_phase", "implied_speed"):
+    for key in ("cadence", "duty", "source_duty", "anti_phase", "implied_speed"):
         lines.append(
             f"| {key} | "
             + " | ".join("-" if not np.isfinite(v) else f"{v:.2f}" for v in ref[key])
@@ -110,7 +110,7 @@ def markdown(results: dict[str, Any]) -> str:
     lines += [
         "",
         f"Reference walk-run transition: {ref['transition_speed']:.2f} m/s (fixed-base "
-        f"estimator), {ref['transition_speed_world']:.2f} m/s (world sole heights).",
+        f"estimator), {ref['transition_speed_source']:.2f} m/s (source contacts).",
         "",
         "## Checks (issue 5)",
         "",
@@ -121,7 +121,7 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         "Definitions: docs/METRICS.md. Duty factor and implied speed of generated motion "
         "come from fixed-base Pinocchio foot kinematics (runlab/models/gait_metrics.py); "
-        "the reference table shows the same estimator next to the world-frame duty.",
+        "the reference table shows the same estimator next to the duty factor of the source contacts.",
         "",
     ]
     return "\n".join(lines)

@@ -14,7 +14,7 @@ from scipy.ndimage import gaussian_filter1d
 
 from runlab.models.data import Clip, ClipArrays, DataError, Split
 
-COLUMNS = ("joint_pos", "joint_vel", "command", "sole_height")
+COLUMNS = ("joint_pos", "joint_vel", "command", "contact")
 STORE_FPS = 50.0
 
 
@@ -55,7 +55,7 @@ def load_store_split(
             col["joint_pos"].astype(np.float64),
             col["joint_vel"].astype(np.float64),
             smooth_commands(col["command"].astype(np.float64), STORE_FPS, command_lowpass_s),
-            col["sole_height"].astype(np.float64),
+            col["contact"].astype(np.float64),
             origins[i] or "",
         )
         clips[str(split_names[i])].append(clip)
