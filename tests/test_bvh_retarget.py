@@ -1,5 +1,8 @@
-"""A BVH source through the same IK: an AMASS fixture rewritten as a LAFAN1-style BVH file must give
-the same human joints (after BVH's y-up centimetres become runlab's z-up metres) and a clean clip."""
+"""A BVH source through the same IK.
+
+An AMASS fixture rewritten as a LAFAN1-style BVH file must give the same human joints (after BVH's
+y-up centimetres become runlab's z-up metres) and a clean retargeted clip.
+"""
 
 from __future__ import annotations
 
