@@ -8,6 +8,7 @@ inputs at several batch sizes and reports the largest absolute difference to tor
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +57,10 @@ def export_onnx(
     names = ["motion", "command", "z"][: 3 if gen.model.stochastic else 2]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with torch.no_grad():
+    # The TorchScript exporter (dynamo=False): the torch.export-based one needs onnxscript, which
+    # runlab does not depend on; this graph (matmuls, softmax, ELU) needs nothing newer.
+    with torch.no_grad(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(
             step,
             _inputs(gen, 2, 0),

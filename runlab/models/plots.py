@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,8 @@ def _vs_speed(
     for kind, g in results["generators"].items():
         rows = np.array([m["gait"][key] for m in g["per_seed"]], float)
         vx = np.asarray(g["per_seed"][0]["gait"]["vx"])
-        with np.errstate(all="ignore"):
+        with warnings.catch_warnings():  # speeds where no seed has a value stay NaN
+            warnings.simplefilter("ignore", RuntimeWarning)
             mean, std = np.nanmean(rows, 0), np.nanstd(rows, 0)
         ax.errorbar(
             vx,

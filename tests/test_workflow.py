@@ -1,0 +1,77 @@
+"""workflow.py: stages as doit tasks — run, skip when up to date, rerun on a config change."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _workflow(*args: str, data: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "RUNLAB_DATA": str(data), "COLUMNS": "120"}
+    return subprocess.run(
+        [sys.executable, str(REPO / "workflow.py"), *args],
+        capture_output=True, text=True, env=env, cwd=data, timeout=600,
+    )  # fmt: skip
+
+
+def test_listing_the_stages():
+    out = subprocess.run([sys.executable, str(REPO / "workflow.py")], capture_output=True,
+                         text=True, timeout=60)  # fmt: skip
+    assert out.returncode == 0
+    for stage in ("fixtures", "retarget"):
+        assert f"  {stage}" in out.stdout
+
+
+def test_fixtures_stage_writes_json_and_skips_when_up_to_date(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    first = _workflow("fixtures", "--small", "--json", str(tmp_path / "out.json"), data=data)
+    assert first.returncode == 0, first.stderr
+    summary = json.loads((tmp_path / "out.json").read_text())
+    assert summary["stage"] == "fixtures"
+    clip = summary["clips"][0]
+    assert Path(clip["path"]).is_file()
+    for key in ("speed_range_m_s", "cadence_spm", "duty_factor", "stance_skate_cm_s"):
+        assert key in clip["stats"], key
+
+    second = _workflow("fixtures", "--small", "--json", str(tmp_path / "again.json"), data=data)
+    assert second.returncode == 0
+    assert "up to date" in second.stdout
+    assert json.loads((tmp_path / "again.json").read_text()) == summary
+
+
+def test_a_config_override_reruns_the_stage(tmp_path, small_data):
+    import numpy as np
+
+    src = tmp_path / "src"
+    src.mkdir()
+    (clip,) = (small_data / "fixtures").rglob("side_step_left_poses.npz")
+    with np.load(clip) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    n = int(arrays["mocap_framerate"])  # one second
+    np.savez(
+        src / "short_poses.npz",
+        **{k: v[:n] if k in ("poses", "trans", "dmpls") else v for k, v in arrays.items()},
+    )
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "body_models").symlink_to(small_data / "body_models")
+    args = ("retarget", "--source", str(src))
+    first = _workflow(*args, "--set", "ik.posture_cost=0.02", data=data)
+    assert first.returncode == 0, first.stderr
+    again = _workflow(*args, "--set", "ik.posture_cost=0.02", data=data)
+    assert "up to date" in again.stdout
+    changed = _workflow(*args, "--set", "ik.posture_cost=0.05", "--json", str(tmp_path / "o.json"),
+                        data=data)  # fmt: skip
+    assert changed.returncode == 0 and "up to date" not in changed.stdout
+    assert json.loads((tmp_path / "o.json").read_text())["counts"]["retargeted"] == 1
+
+
+def test_a_failing_stage_exits_non_zero(tmp_path):
+    out = _workflow("retarget", "--source", str(tmp_path / "missing"), data=tmp_path)
+    assert out.returncode != 0
