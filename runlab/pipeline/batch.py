@@ -173,6 +173,18 @@ def aggregate(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def per_subject_scale(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The scale fit of each subject (identical across a subject's clips for AMASS: one shape)."""
+    out: dict[str, Any] = {}
+    for r in rows:
+        fit = r.get("scale_fit")
+        if r.get("status") != "ok" or not isinstance(fit, dict):
+            continue
+        entry = out.setdefault(str(r.get("subject")), {"clips": 0, **fit})
+        entry["clips"] += 1
+    return out
+
+
 def _summary(source, store, version, found, up_to_date, stored, skipped, workers, backend,
              body_models, synthetic) -> dict[str, Any]:  # fmt: skip
     rows = [o.row for o in stored]
@@ -196,6 +208,7 @@ def _summary(source, store, version, found, up_to_date, stored, skipped, workers
         "skipped_files": [{"file": str(p), "reason": r} for p, r in found.skipped]
         + [{"file": c, "reason": r} for c, r in skipped],
         "aggregate": aggregate(rows),
+        "subjects": per_subject_scale(rows),
         "clips": [
             {
                 "clip_id": r["clip_id"],

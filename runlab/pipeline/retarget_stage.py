@@ -85,7 +85,15 @@ def render(summary: dict[str, Any]):
         value = "-" if c["value"] is None else f"{c['value']:.3g}"
         checks.add_row(c["metric"], c["stat"], value, f"{c['limit']:g}",
                        "[green]yes" if c["ok"] else "[red]no")  # fmt: skip
-    parts: list[Any] = [head, checks]
+    subjects = Table(title="scale fit per subject (human -> G1 bone scale, residual)")
+    for col in ("subject", "clips", "root", "thigh", "shank", "torso", "upper arm", "rms mm"):
+        subjects.add_column(col)
+    for name, fit in sorted(summary.get("subjects", {}).items()):
+        sc = fit["scales"]
+        subjects.add_row(name, str(fit["clips"]), *(f"{sc.get(k, float('nan')):.3f}" for k in
+                         ("root", "thigh", "shank", "torso", "upper_arm")),
+                         f"{fit['rms_residual_mm']:.1f}")  # fmt: skip
+    parts: list[Any] = [head, checks, subjects]
     for f in summary.get("failed", [])[:10]:
         parts.append(f"[red]failed[/red] {f['clip_id']}: {f['error']}")
     for note in summary.get("notes", []):

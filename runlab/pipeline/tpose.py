@@ -80,7 +80,8 @@ def canonical_tpose(
     pos = rest_pos - rest_pos[0]
     out = np.empty_like(pos)
     root = 0
-    up_ref = next((index[n] for n in ("spine3", "spine2", "spine1", "neck") if n in index), None)
+    # The pelvis frame from its own child bones (hips, first spine joint), whatever the rest pose.
+    up_ref = next((index[n] for n in ("spine1", "spine2", "spine3", "neck") if n in index), None)
     if "left_hip" in index and "right_hip" in index and up_ref is not None:
         lateral = pos[index["left_hip"]] - pos[index["right_hip"]]
         turn[root] = _frame(lateral, pos[up_ref] - 0.5 * (pos[index["left_hip"]] +
@@ -94,6 +95,12 @@ def canonical_tpose(
         turn[j] = turn[p]
         out[j] = out[p] + turn[p] @ (pos[j] - pos[p])
         name = names[j]
+        if name == "spine3" and {"left_collar", "right_collar", "neck"} <= index.keys():
+            # A branch point: the neck fixes the up axis, the collars the twist about it.
+            lateral = turn[j] @ (pos[index["left_collar"]] - pos[index["right_collar"]])
+            up = turn[j] @ (pos[index["neck"]] - pos[j])
+            turn[j] = _frame(lateral, up) @ turn[j]
+            continue
         for (a, b), direction in BONE_DIRECTIONS.items():
             if a != name:
                 continue
