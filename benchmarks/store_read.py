@@ -120,6 +120,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
             "store_rows_per_s": rows / s_med,
             "plain_rows_per_s": rows / p_med,
             "ratio_store_over_plain_speed": p_med / s_med,
+            "ratio_of_best_runs": min(plain_s) / min(store_s),
             "plain_same_settings_median_s": q_med,
             "ratio_store_over_same_settings_parquet": q_med / s_med,
             "store_cold_s": cold,
@@ -134,6 +135,10 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     print(
         f"  Parquet, store's writer settings {q_med * 1e3:6.1f} ms"
         f"  (ratio {result['ratio_store_over_same_settings_parquet']:.2f}: Delta + reader overhead)"
+    )
+    print(
+        f"  best runs: store {min(store_s) * 1e3:.1f} ms, Parquet {min(plain_s) * 1e3:.1f} ms"
+        f" -> ratio {result['ratio_of_best_runs']:.2f}"
     )
     print(
         f"  ratio (store speed / Parquet speed): {result['ratio_store_over_plain_speed']:.2f}"

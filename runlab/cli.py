@@ -108,8 +108,8 @@ def _histogram(store, args) -> dict[str, Any]:
     if args.png:
         counts = store.version_info(v).metadata.get("store_counts") or {}
         title = (
-            f"{store.root} version {v}: {counts.get('accepted', '?')} accepted clips, "
-            f"{counts.get('mirrored', 0)} mirrored"
+            f"{store.root} version {v}: {counts.get('accepted', '?')} accepted clips "
+            f"(incl. {counts.get('mirrored', 0)} mirrored copies)"
         )
         out["png"] = str(histogram_png(hists, args.png, title))
     return out

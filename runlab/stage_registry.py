@@ -206,6 +206,7 @@ STAGES: tuple[Stage, ...] = (
                 "eval_cmg",
                 "metrics",
                 "gait_metrics",
+                "stance",
                 "stability",
                 "rollout",
                 "report",
@@ -234,6 +235,66 @@ STAGES: tuple[Stage, ...] = (
         ),
         inputs=lambda ctx: [ctx.summary_path("train-cmg")],
         render=_lazy("runlab.models.eval_cmg_stage:render"),
+    ),
+    Stage(
+        name="review",
+        help="Rerun recordings (.rrd, headless) of the store version, its clips and CMG sweeps",
+        run=_lazy("runlab.review.review_stage:run"),
+        requires=("curate",),
+        configs=("review.toml", "robot/g1.toml", "retarget/g1.toml"),
+        code=tuple(
+            f"runlab/review/{m}.py"
+            for m in (
+                "blueprint",
+                "clip",
+                "clip_data",
+                "clip_metrics",
+                "cmg_sweep",
+                "cmg_view",
+                "config",
+                "human",
+                "recording",
+                "review_stage",
+                "robot_log",
+                "robot_model",
+                "rollout_view",
+                "store_view",
+                "timeline",
+                "verify",
+                "viewer",
+            )
+        ),
+        options=(
+            JSON,
+            Option("--store", "clip store folder (default: <data>/store)"),
+            Option("--store-version", "store version (number, negative from latest, or tag)"),
+            Option(
+                "--clip",
+                "clip id to record (repeatable; 'all' for every clip; default: the first N)",
+                str,
+                None,
+                "append",
+            ),
+            Option("--cmg-run", "train-cmg run folder or name (default: the newest run)"),
+            Option(
+                "--set",
+                "override a review config value, e.g. --set clips.count=10",
+                str,
+                None,
+                "append",
+            ),
+            Option("--out", "output folder (default: <data>/runs/review/v<store version>)"),
+            Option(
+                "--spawn", "open the recordings in the native viewer", None, False, "store_true"
+            ),
+            Option("--serve", "serve the web viewer on the recordings", None, False, "store_true"),
+        ),
+        # The curate summary changes whenever the store does; a new CMG run changes its own.
+        inputs=lambda ctx: (
+            [ctx.summary_path("curate")]
+            + [p for p in [ctx.summary_path("train-cmg")] if p.is_file()]
+        ),
+        render=_lazy("runlab.review.review_stage:render"),
     ),
 )
 

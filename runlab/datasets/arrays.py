@@ -16,7 +16,7 @@ import pyarrow.compute as pc
 
 from runlab.datasets.errors import StoreError
 from runlab.datasets.hashing import clip_boundaries, sort_frames
-from runlab.datasets.schema import FRAME_VECTORS, field_names
+from runlab.datasets.schema import FRAME_VECTORS, FRAMES_SCHEMA, field_names
 from runlab.datasets.store import ClipStore
 
 DEFAULT_COLUMNS: tuple[str, ...] = ("joint_pos", "joint_vel", "command")
@@ -157,7 +157,13 @@ def read_arrays(
     )
     everything = chosen.num_rows == usable.num_rows
     wanted = None if everything else chosen["clip_id"].to_pylist()
-    table = store.frames(v, columns=["clip_id", "frame", *columns], clip_ids=wanted)
+    names = ["clip_id", "frame", *columns]
+    data = store.dataset("frames", v, dictionary=("clip_id",))
+    if data is None:
+        table = FRAMES_SCHEMA.empty_table().select(names)
+    else:
+        filt = None if wanted is None else pc.field("clip_id").isin(pa.array(wanted, pa.string()))
+        table = data.to_table(columns=names, filter=filt)
     table, ids, offsets = group_rows(table)
     names = _names(store) if table.num_rows else {}
     widths = {c: (len(names[c]) if c in names else FRAME_VECTORS[c]) for c in columns}

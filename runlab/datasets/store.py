@@ -78,7 +78,9 @@ class ClipStore:
         self.root = Path(root)
         self.config = config or load_store_config()
         self.verify_on_read = self.config.verify_on_read if verify is None else verify
-        self._recorded: dict[str, tuple[int | None, dict[str, str]]] = {}
+        self._recorded: dict[str, dict[str, str]] = {}
+        self._known_latest = -1  # versions never change, so numbers up to this need no lookup
+        self._frames_schema: pa.Schema | None = None
 
     # --- locations -------------------------------------------------------------------------------
 
@@ -110,7 +112,10 @@ class ClipStore:
         return delta_log.is_table(self.clips_uri)
 
     def latest_version(self) -> int | None:
-        return delta_log.latest_version(self.clips_uri) if self.exists() else None
+        latest = delta_log.latest_version(self.clips_uri) if self.exists() else None
+        if latest is not None:
+            self._known_latest = max(self._known_latest, latest)
+        return latest
 
     def _require(self) -> int:
         latest = self.latest_version()
@@ -123,10 +128,12 @@ class ClipStore:
     def resolve(self, version: int | str | None = None) -> int:
         """A version number from a number (negative counts back from the latest: -1 is the
         latest), ``"latest"``, ``None`` (latest) or a tag name."""
+        text = "latest" if version is None else str(version).strip()
+        if text.isdigit() and int(text) <= self._known_latest:
+            return int(text)
         latest = self._require()
-        if version is None or version == "latest":
+        if text == "latest":
             return latest
-        text = str(version).strip()
         if text.lstrip("-").isdigit():
             v = int(text)
             v = latest + 1 + v if v < 0 else v
@@ -162,18 +169,20 @@ class ClipStore:
             table
         ]
 
-    def recorded_hashes(self, table: str) -> dict[str, str]:
-        uri = self.uri(table)
-        latest = delta_log.latest_version(uri)
+    def recorded_hashes(self, table: str, needed: Iterable[str] | None = None) -> dict[str, str]:
+        """path -> sha256 of every file the table's commits recorded; re-read from the log only
+        when a ``needed`` path is not known yet (recorded hashes never change)."""
         cached = self._recorded.get(table)
-        if cached is None or cached[0] != latest:
-            cached = (latest, delta_log.recorded_hashes(uri))
-            self._recorded[table] = cached
-        return cached[1]
+        if cached is None or needed is None or any(p not in cached for p in needed):
+            cached = self._recorded[table] = delta_log.recorded_hashes(self.uri(table))
+        return cached
 
-    def dataset(self, table: str, version: int | str | None = None) -> ds.Dataset | None:
+    def dataset(
+        self, table: str, version: int | str | None = None, dictionary: Iterable[str] = ()
+    ) -> ds.Dataset | None:
         """The pyarrow dataset of one table as of a store version (None if it has no data yet),
-        its files checked against their recorded sha256 when ``verify_on_read``."""
+        its files checked against their recorded sha256 when ``verify_on_read``. Columns named
+        in ``dictionary`` are read dictionary-encoded (cheap grouping by clip)."""
         info = self.version_info(version)
         tv = self._table_version(table, info)
         if tv < 0:
@@ -182,9 +191,11 @@ class ClipStore:
         delta = DeltaTable(uri, version=tv)
         if self.verify_on_read:
             files = delta_log.active_files(uri, tv, delta)
-            checks = integrity.check_files(table, uri, files, self.recorded_hashes(table))
+            recorded = self.recorded_hashes(table, files)
+            checks = integrity.check_files(table, uri, files, recorded)
             integrity.raise_on_failure(checks, f"{self.root} version {info.version}, table {table}")
-        return delta.to_pyarrow_dataset()
+        options = ds.ParquetReadOptions(dictionary_columns=set(dictionary)) if dictionary else None
+        return delta.to_pyarrow_dataset(parquet_read_options=options)
 
     def _read(
         self,
@@ -235,9 +246,11 @@ class ClipStore:
 
     def frames_schema(self) -> pa.Schema:
         """The frames table's schema, with joint and body names in its field metadata."""
-        if not delta_log.is_table(self.frames_uri):
-            raise StoreError(f"{self.root}: no frames table yet")
-        return pa.schema(DeltaTable(self.frames_uri).schema().to_arrow())
+        if self._frames_schema is None:
+            if not delta_log.is_table(self.frames_uri):
+                raise StoreError(f"{self.root}: no frames table yet")
+            self._frames_schema = pa.schema(DeltaTable(self.frames_uri).schema().to_arrow())
+        return self._frames_schema
 
     # --- writes ----------------------------------------------------------------------------------
 

@@ -48,8 +48,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     histogram_png(
         all_histograms(ClipStore(root), version),
         png,
-        f"store version {version}: {counts.get('accepted', '?')} accepted of "
-        f"{counts.get('ok', '?')} clips, {counts.get('mirrored', 0)} mirrored",
+        f"store version {version}: {counts.get('accepted', '?')} of {counts.get('ok', '?')} clips "
+        f"accepted (incl. {counts.get('mirrored', 0)} mirrored copies)",
     )
     summary["histogram_png"] = str(png)
     return summary
@@ -66,7 +66,11 @@ def render(summary: dict[str, Any]):
     speed = Table(title="speed histogram (frames)")
     for col in ("subset", "frames", "rarest/commonest bin"):
         speed.add_column(col)
-    for subset, h in summary.get("speed_histogram", {}).items():
+    hists = summary.get("speed_histogram", {})
+    for subset in ("all", "accepted", "accepted+mirrored"):
+        if subset not in hists:
+            continue
+        h = hists[subset]
         speed.add_row(subset, str(h["total"]), f"{h['rarest_to_commonest']:.3f}")
     parts: list[Any] = [head, speed]
     for r in summary.get("rejected", [])[:15]:
