@@ -220,7 +220,7 @@ STAGES: tuple[Stage, ...] = (
             Option("--store-version", "store version (default: the one the run trained on)"),
             Option(
                 "--config",
-                "unused: the run's own config is evaluated (kept for symmetry)",
+                "take the [eval] section from this config (default: the run's own)",
                 str,
                 None,
             ),
