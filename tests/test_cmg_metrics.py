@@ -92,3 +92,19 @@ def test_stride_period_and_anti_phase():
 def test_transition_speed_interpolates_the_crossing():
     assert transition_speed([1.0, 2.0, 3.0], [0.6, 0.55, 0.45]) == pytest.approx(2.5)
     assert np.isnan(transition_speed([1.0, 2.0], [0.6, 0.55]))
+    assert transition_speed([1.0, 1.5, 2.0], [0.6, np.nan, 0.4]) == pytest.approx(1.5)
+
+
+def test_stance_model_learns_contacts_from_foot_kinematics():
+    from runlab.models.gait_metrics import FootTrack
+    from runlab.models.stance import StanceModel
+
+    fps, t = 50.0, np.arange(1000) / 50.0
+    phase = np.stack([2 * np.pi * t, 2 * np.pi * t + np.pi], axis=1)
+    z = 0.05 * np.maximum(0.0, np.sin(phase)) - 0.7  # feet lift in half of each stride
+    pos = np.zeros((1000, 2, 3))
+    pos[:, :, 0], pos[:, :, 2] = 0.3 * np.cos(phase), z
+    track = FootTrack(z, pos, np.gradient(pos, 1 / fps, axis=0))
+    contact = (np.sin(phase) <= 0.05).astype(float)
+    model = StanceModel.fit([track], [contact], fps)
+    assert (model.predict(track, fps) == (contact > 0.5)).mean() > 0.95

@@ -15,7 +15,7 @@ import numpy as np
 from runlab.models.checkpoint import Generator
 from runlab.models.config import CMGConfig
 from runlab.models.data import ClipArrays, Split
-from runlab.models.gait_metrics import gait_stats, source_duty, transition_speed
+from runlab.models.gait_metrics import foot_track, gait_stats, source_duty, transition_speed
 from runlab.models.metrics import (
     FeatureScale,
     block_halves,
@@ -26,6 +26,7 @@ from runlab.models.metrics import (
 )
 from runlab.models.rollout import rollout
 from runlab.models.stability import SpeedReference, diverged, drift, frozen, grid, speed_reference
+from runlab.models.stance import StanceModel
 from runlab.robot import G1
 
 GAIT_START_S = 10.0
@@ -39,6 +40,7 @@ class Reference:
     scale: FeatureScale  # window-feature z-scoring (training split)
     speed: SpeedReference
     gait: dict[str, Any]
+    stance: StanceModel | None  # None: no contact labels, the band rule is used
 
 
 def _windows(cfg: CMGConfig) -> tuple[int, int]:
@@ -52,22 +54,39 @@ def build_reference(split: Split, cfg: CMGConfig, g1: G1) -> Reference:
     )
     scale = FeatureScale.fit(feats, 29)
     speed = speed_reference(split.train, int(cfg.eval.freeze_window_s * cfg.fps))
-    return Reference(split, scale, speed, reference_gait(split, cfg, g1))
+    labelled = [c for c in split.train.clips if c.contact is not None]
+    stance = (
+        StanceModel.fit(
+            [foot_track(c.joint_pos, g1, cfg.fps) for c in labelled],
+            [c.contact for c in labelled],
+            cfg.fps,
+        )
+        if labelled
+        else None
+    )
+    return Reference(split, scale, speed, reference_gait(split, cfg, g1, stance), stance)
 
 
-def reference_gait(split: Split, cfg: CMGConfig, g1: G1, span_s: float = 4.0) -> dict[str, Any]:
+def reference_gait(
+    split: Split, cfg: CMGConfig, g1: G1, stance: StanceModel | None = None, span_s: float = 4.0
+) -> dict[str, Any]:
     """Gait of the data in steady 4 s windows, binned to the vx grid; with world duty if known."""
     n, step = int(span_s * cfg.fps), int(span_s * cfg.fps / 2)
-    rows = []
+    rows, errors = [], {"train": [], "held_out": []}
+    held_out = {c.clip_id for c in (*split.val.clips, *split.test.clips)}
     for clip in (*split.train.clips, *split.val.clips, *split.test.clips):
         for s in range(0, clip.frames - n + 1, step):
             c = clip.command[s : s + n]
             if c[:, 0].std() > 0.1 or np.abs(c[:, 1]).max() > 0.1 or np.abs(c[:, 2]).max() > 0.15:
                 continue
             vx = float(c[:, 0].mean())
-            st = gait_stats(clip.joint_pos[s : s + n], vx, g1, cfg.fps, cfg.eval.contact_band)
+            st = gait_stats(
+                clip.joint_pos[s : s + n], vx, g1, cfg.fps, cfg.eval.contact_band, stance
+            )
             wd = source_duty(clip.contact[s : s + n]) if clip.contact is not None else None
             rows.append((vx, st, wd))
+            if wd is not None and vx >= 0.3:
+                errors["held_out" if clip.clip_id in held_out else "train"].append(st.duty - wd)
     grid_vx = np.asarray(cfg.eval.grid_vx)
     out: dict[str, Any] = {"vx": grid_vx.tolist(), "windows": len(rows)}
     for key in ("cadence", "duty", "anti_phase", "implied_speed", "source_duty"):
@@ -78,6 +97,15 @@ def reference_gait(split: Split, cfg: CMGConfig, g1: G1, span_s: float = 4.0) ->
             xs = [x for x in xs if x is not None and np.isfinite(x)]
             vals.append(float(np.mean(xs)) if xs else float("nan"))
         out[key] = vals
+    out["stance_estimator"] = "logistic (fit on train contacts)" if stance else "band rule"
+    out["duty_error"] = {
+        k: {
+            "bias": float(np.mean(v)) if v else float("nan"),
+            "mae": float(np.mean(np.abs(v))) if v else float("nan"),
+            "windows": len(v),
+        }
+        for k, v in errors.items()
+    }
     out["transition_speed"] = transition_speed(grid_vx, np.asarray(out["duty"]))
     out["transition_speed_source"] = transition_speed(grid_vx, np.asarray(out["source_duty"]))
     return out
@@ -198,12 +226,14 @@ def stability_metrics(
     }
 
 
-def gait_metrics(arrays: dict[str, np.ndarray], cfg: CMGConfig, g1: G1) -> dict[str, Any]:
+def gait_metrics(
+    arrays: dict[str, np.ndarray], cfg: CMGConfig, g1: G1, stance: StanceModel | None = None
+) -> dict[str, Any]:
     first = int(GAIT_START_S * cfg.fps)
     rows = {k: [] for k in ("cadence", "duty", "anti_phase", "implied_speed", "step_length")}
     for traj, vx, ok in zip(arrays["gait_traj"], arrays["gait_vx"], arrays["gait_ok"], strict=True):
         st = (
-            gait_stats(traj[first:, :29], float(vx), g1, cfg.fps, cfg.eval.contact_band)
+            gait_stats(traj[first:, :29], float(vx), g1, cfg.fps, cfg.eval.contact_band, stance)
             if ok
             else None
         )
@@ -245,5 +275,5 @@ def evaluate_generator(
     out["l_rec"] = lrec_metrics(gen, ref, cfg, seed)
     stab, arrays = stability_metrics(gen, ref, cfg, g1, seed)
     out["stability"] = stab
-    out["gait"] = gait_metrics(arrays, cfg, g1)
+    out["gait"] = gait_metrics(arrays, cfg, g1, ref.stance)
     return out, {"ramp": ramp(gen, cfg, seed)}

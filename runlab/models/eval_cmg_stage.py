@@ -80,6 +80,7 @@ def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
 def run(ctx: StageContext) -> dict[str, Any]:
     import torch
 
+    from runlab.config import load_toml
     from runlab.models.checkpoint import load_generator
     from runlab.models.config import apply_overrides, config_from_raw
     from runlab.models.eval_cmg import build_reference, evaluate_generator
@@ -93,7 +94,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
     run_dir = find_run(ctx)
     info = json.loads((run_dir / "run.json").read_text())
     opts = ctx.options
-    cfg = config_from_raw(apply_overrides(info["config_values"], opts.get("set") or []))
+    raw = dict(info["config_values"])
+    if opts.get("config"):  # evaluate with another config's [eval] section (the model is fixed)
+        raw["eval"] = load_toml(opts["config"]).get("eval", {})
+    cfg = config_from_raw(apply_overrides(raw, opts.get("set") or []))
     torch.set_num_threads(cfg.train.threads)
     version = opts.get("store_version")
     version = info["store_version"] if version is None else version
@@ -169,7 +173,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
 def render(summary: dict[str, Any]):
     from runlab.models.report import ROWS
 
-    kinds = list(summary["table"])
+    kinds = sorted(summary["table"], key=lambda k: (k != "cmg", k))  # JSON sorts keys
     table = Table(title=f"eval-cmg (store v{summary['store_version']}) → {summary['report']}")
     table.add_column("metric")
     for k in kinds:

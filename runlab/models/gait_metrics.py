@@ -97,11 +97,20 @@ class GaitStats:
 
 
 def gait_stats(
-    joint_pos: np.ndarray, commanded_speed: float, g1: G1, fps: float, band: float
+    joint_pos: np.ndarray,
+    commanded_speed: float,
+    g1: G1,
+    fps: float,
+    band: float,
+    stance_model=None,
 ) -> GaitStats:
+    """Gait of one steady segment; ``stance_model`` (models.stance) replaces the band rule."""
     period = stride_period(joint_pos[:, LEFT_HIP_PITCH], fps)
     track = foot_track(joint_pos, g1, fps)
-    contact = stance(track, fps, band, moving=commanded_speed > 0.1)
+    if stance_model is not None:
+        contact = stance_model.predict(track, fps)
+    else:
+        contact = stance(track, fps, band, moving=commanded_speed > 0.1)
     duty = float(contact.mean())
     sweep = -track.vel[:, :, 0][contact]
     implied = float(sweep.mean()) if sweep.size else float("nan")
@@ -123,10 +132,13 @@ def source_duty(contact: np.ndarray) -> float:
 
 
 def transition_speed(speeds: np.ndarray, duty: np.ndarray) -> float:
-    """First speed where the duty factor falls through 0.5 (linear interpolation); NaN if never."""
+    """First speed where the duty factor falls through 0.5 (linear interpolation between the
+    nearest speeds that have a value); NaN if never."""
     s, d = np.asarray(speeds, float), np.asarray(duty, float)
+    ok = np.isfinite(d)  # speeds without a value (no steady data there) are stepped over
+    s, d = s[ok], d[ok]
     for i in range(len(s) - 1):
-        if np.isfinite(d[i]) and np.isfinite(d[i + 1]) and d[i] >= 0.5 > d[i + 1]:
+        if d[i] >= 0.5 > d[i + 1]:
             return float(s[i] + (d[i] - 0.5) / (d[i] - d[i + 1]) * (s[i + 1] - s[i]))
     return float("nan")
 

@@ -42,7 +42,9 @@ class MoELinear(nn.Module):
         # All experts in one (B, in) x (in, E*out) product; einsum's own path for this
         # contraction is ~20x slower in backward when x needs no gradient.
         outputs = torch.addmm(self.bias.reshape(-1), x, self.stacked_weight()).view(-1, e, o)
-        return torch.einsum("be,beo->bo", gate, outputs)
+        # The expert blend einsum("be,beo->bo") as a batched matrix product: same contraction,
+        # without einsum's ~13 µs per-call dispatch that dominates a batch-1 step.
+        return torch.bmm(gate.unsqueeze(1), outputs).squeeze(1)
 
     def forward_weight_blend(self, x: torch.Tensor, gate: torch.Tensor) -> torch.Tensor:
         """The literal MVAE formulation (per-sample blended weights); reference and benchmark."""

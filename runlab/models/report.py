@@ -67,7 +67,7 @@ def _cell(agg: dict[str, Any], fmt: str) -> str:
 
 
 def markdown(results: dict[str, Any]) -> str:
-    kinds = list(results["generators"])
+    kinds = sorted(results["generators"], key=lambda k: (k != "cmg", k))
     lines = [
         f"# CMG evaluation — store version {results['store_version']}",
         "",
@@ -119,9 +119,23 @@ def markdown(results: dict[str, Any]) -> str:
         lines.append(f"- [{'x' if c['ok'] else ' '}] {c['name']}: {c['detail']}")
     lines += [
         "",
-        "Definitions: docs/METRICS.md. Duty factor and implied speed of generated motion "
-        "come from fixed-base Pinocchio foot kinematics (runlab/models/gait_metrics.py); "
-        "the reference table shows the same estimator next to the duty factor of the source contacts.",
+        "Definitions: docs/METRICS.md. Duty factor and implied speed of generated motion come "
+        "from fixed-base Pinocchio foot kinematics (runlab/models/gait_metrics.py) and a stance "
+        "classifier fit to the training clips' source contacts (runlab/models/stance.py); the "
+        "reference table shows the same estimator next to the duty of the source contacts.",
         "",
     ]
+    err = ref.get("duty_error", {})
+    if err:
+        lines.insert(
+            -2,
+            "Stance estimator: "
+            + ref.get("stance_estimator", "?")
+            + "; duty error "
+            + ", ".join(
+                f"{k} {v['bias']:+.3f} bias / {v['mae']:.3f} MAE over {v['windows']} windows"
+                for k, v in err.items()
+            )
+            + ".",
+        )
     return "\n".join(lines)

@@ -4,10 +4,10 @@ Every grid command is held for ``stability_s`` seconds from the data's standing 
 test frames. A rollout diverges when any z-score exceeds ``divergence_z``, a joint leaves its MJCF
 range by more than ``joint_limit_margin``, or a value is not finite. It freezes when, after the
 first 5 s, the rolling (``freeze_window_s``) leg-joint standard deviation drops below
-``freeze_ratio`` of the data's at that planar speed; cells whose data barely moves
-(below ``freeze_min_data_std``, e.g. standing) are not judged and are counted as such. Drift is
-FD_win between the windows of 5-15 s and of 50-60 s of all non-diverged rollouts, with its floor
-(5-15 s windows of two halves of the rollouts).
+``freeze_ratio`` of the data's at that gait speed (planar speed and yaw rate, see gait_speed);
+cells whose data barely moves (below ``freeze_min_data_std``, e.g. standing) are not judged and
+are counted as such. Drift is FD_win between the windows of 5-15 s and of 50-60 s of all
+non-diverged rollouts, with its floor (5-15 s windows of two halves of the rollouts).
 """
 
 from __future__ import annotations
@@ -23,6 +23,14 @@ from runlab.models.metrics import FeatureScale, fd_with_floor, window_features
 
 LEG_JOINTS = slice(0, 12)
 SETTLE_S = 5.0
+TURN_RADIUS = 0.5  # m: a yaw rate moves the feet about like this much forward speed per rad/s
+
+
+def gait_speed(command: np.ndarray) -> np.ndarray:
+    """How fast the legs must move for a command: |(vx, vy, TURN_RADIUS * ωz)|. Keys the data's
+    leg motion so that turning in place is compared with turning data, standing with standing."""
+    c = np.asarray(command, np.float64)
+    return np.sqrt(c[..., 0] ** 2 + c[..., 1] ** 2 + (TURN_RADIUS * c[..., 2]) ** 2)
 
 
 def grid(cfg: EvalConfig) -> np.ndarray:
@@ -35,7 +43,7 @@ def grid(cfg: EvalConfig) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SpeedReference:
-    """The data's rolling leg-joint std by planar-speed bin."""
+    """The data's rolling leg-joint std by :func:`gait_speed` bin."""
 
     edges: np.ndarray
     std: np.ndarray  # NaN for empty bins
@@ -55,7 +63,7 @@ def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> S
         if clip.frames < window:
             continue
         stds.append(rolling_std(clip.joint_pos[:, LEG_JOINTS], window).mean(1))
-        speeds.append(np.hypot(clip.command[:, 0], clip.command[:, 1]))
+        speeds.append(gait_speed(clip.command))
     s, v = np.concatenate(stds), np.concatenate(speeds)
     edges = np.arange(0.0, max(v.max(), 2.5) + 2 * bin_width, bin_width)
     idx = np.clip(np.digitize(v, edges) - 1, 0, len(edges) - 2)
@@ -86,7 +94,7 @@ def frozen(
     settle = int(SETTLE_S * fps)
     out, judged = np.zeros(len(traj), bool), np.zeros(len(traj), bool)
     for i, (x, c) in enumerate(zip(traj, commands, strict=True)):
-        data_std = ref.at(float(np.hypot(c[0], c[1])))
+        data_std = ref.at(float(gait_speed(c)))
         if not np.isfinite(data_std) or data_std < cfg.freeze_min_data_std:
             continue
         judged[i] = True
