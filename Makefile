@@ -1,4 +1,4 @@
-# runlab: `make run` runs the pipeline on the embedded default data, `make test` runs the tests.
+# runlab: `make run` runs the whole pipeline on the embedded default data, `make test` the tests.
 # Both create the virtual environment on first use (torch first, pinned, CPU build).
 
 VENV ?= .venv
@@ -22,7 +22,7 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 setup: $(VENV)/.installed
 
 run: setup
-	$(PY) workflow.py retarget
+	$(PY) workflow.py all
 
 test: setup
 	$(PY) -m pytest -q

@@ -150,7 +150,7 @@ STAGES: tuple[Stage, ...] = (
         name="train-cmg",
         help="train the conditional motion generator and its CVAE baseline (all seeds)",
         run=_lazy("runlab.models.train_cmg_stage:run"),
-        requires=("retarget",),
+        requires=("curate",),
         configs=("cmg.toml", "store.toml"),
         code=tuple(
             f"runlab/models/{m}.py"
@@ -191,7 +191,8 @@ STAGES: tuple[Stage, ...] = (
                 "store_true",
             ),
         ),
-        inputs=lambda ctx: [ctx.summary_path("retarget")],
+        # Trains on the curated version (accepted clips and their mirrors).
+        inputs=lambda ctx: [ctx.summary_path("curate")],
         render=_lazy("runlab.models.train_cmg_stage:render"),
     ),
     Stage(
@@ -295,6 +296,33 @@ STAGES: tuple[Stage, ...] = (
             + [p for p in [ctx.summary_path("train-cmg")] if p.is_file()]
         ),
         render=_lazy("runlab.review.review_stage:render"),
+    ),
+)
+
+
+def _run_all(ctx: StageContext) -> dict:
+    """Collect what every stage made (they ran first, as this stage's dependencies)."""
+    import json
+
+    stages = {}
+    for stage in STAGES:
+        if stage.name == "all":
+            continue
+        path = ctx.summary_path(stage.name)
+        stages[stage.name] = json.loads(path.read_text()) if path.is_file() else None
+    return {"stage": "all", "stages": stages}
+
+
+STAGES = (
+    *STAGES,
+    Stage(
+        name="all",
+        help="every stage above on the embedded default data, then one summary",
+        run=_run_all,
+        requires=tuple(s.name for s in STAGES),
+        options=(JSON,),
+        inputs=lambda ctx: [ctx.summary_path(s.name) for s in STAGES if s.name != "all"],
+        render=_lazy("runlab.all_stage:render"),
     ),
 )
 

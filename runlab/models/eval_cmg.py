@@ -25,7 +25,14 @@ from runlab.models.metrics import (
     window_features,
 )
 from runlab.models.rollout import rollout
-from runlab.models.stability import SpeedReference, diverged, drift, frozen, grid, speed_reference
+from runlab.models.stability import (
+    SpeedReference,
+    divergence_causes,
+    drift,
+    frozen,
+    grid,
+    speed_reference,
+)
 from runlab.models.stance import StanceModel
 from runlab.robot import G1
 
@@ -197,8 +204,9 @@ def stability_metrics(
     traj = rollout(gen, b_start, np.repeat(b_cmd[:, None, :], steps, axis=1), seed=seed)
     norm = gen.normalizer
     z = (traj - norm.mean.numpy()) / norm.std.numpy()
-    div = diverged(traj, z, g1.lower, g1.upper, ec)
+    causes = divergence_causes(traj, z, g1.lower, g1.upper, ec)
     del z
+    div = causes["non_finite"] | causes["z_score"] | causes["joint_limit"]
     frz, judged = frozen(traj, b_cmd, ref.speed, cfg.fps, ec)
     start_kind = np.repeat(np.asarray(kinds), len(commands))
     out: dict[str, Any] = {
@@ -214,6 +222,14 @@ def stability_metrics(
             "divergence_rate": float(div[sel].mean()),
             "freeze_rate": float(frz[js].mean()) if js.any() else float("nan"),
             "freeze_judged": int(js.sum()),
+            "divergence_causes": {
+                k: float(causes[k][sel].mean()) for k in ("non_finite", "z_score", "joint_limit")
+            },
+            "limit_breach_joints": {
+                g1.joint_names[j]: int(n)
+                for j, n in enumerate(causes["limit_joints"][sel].sum(0))
+                if n
+            },
             "diverged_commands": b_cmd[sel & div].round(3).tolist(),
             "frozen_commands": b_cmd[js & frz].round(3).tolist(),
         }

@@ -18,6 +18,18 @@ ROWS: tuple[tuple[str, tuple[str, ...], str, str], ...] = (
     ("L_rec h=100", ("l_rec", "h100"), ".2e", "rad²"),
     ("divergence (standing)", ("stability", "standing", "divergence_rate"), ".3f", ""),
     ("divergence (test starts)", ("stability", "test", "divergence_rate"), ".3f", ""),
+    (
+        "  of which joint-limit breach (standing)",
+        ("stability", "standing", "divergence_causes", "joint_limit"),
+        ".3f",
+        "",
+    ),
+    (
+        "  of which |z| > 8 or non-finite (standing)",
+        ("stability", "standing", "divergence_causes", "z_score"),
+        ".3f",
+        "",
+    ),
     ("freeze (standing)", ("stability", "standing", "freeze_rate"), ".3f", ""),
     ("freeze (test starts)", ("stability", "test", "freeze_rate"), ".3f", ""),
     ("drift FD_win 50-60 s vs 5-15 s", ("stability", "drift", "fd"), ".2f", ""),

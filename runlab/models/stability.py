@@ -73,17 +73,29 @@ def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> S
     return SpeedReference(edges, med)
 
 
+def divergence_causes(
+    traj: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarray, cfg: EvalConfig
+) -> dict[str, np.ndarray]:
+    """(B,) flags per cause: non-finite values, |z| beyond the limit, a joint-limit breach; and
+    (B, 29) which joints breached their limits."""
+    q = traj[..., :29]
+    with np.errstate(invalid="ignore"):
+        m = cfg.joint_limit_margin
+        joints = ((q < lower - m) | (q > upper + m)).any(axis=1)
+        return {
+            "non_finite": ~np.isfinite(traj).all(axis=(1, 2)),
+            "z_score": (np.abs(np.nan_to_num(z, nan=np.inf)) > cfg.divergence_z).any(axis=(1, 2)),
+            "joint_limit": joints.any(axis=1),
+            "limit_joints": joints,
+        }
+
+
 def diverged(
     traj: np.ndarray, z: np.ndarray, lower: np.ndarray, upper: np.ndarray, cfg: EvalConfig
 ) -> np.ndarray:
     """(B,) per rollout: non-finite, |z| beyond the limit, or a joint-limit breach."""
-    q = traj[..., :29]
-    bad = ~np.isfinite(traj).all(axis=(1, 2))
-    with np.errstate(invalid="ignore"):
-        bad |= (np.abs(np.nan_to_num(z, nan=np.inf)) > cfg.divergence_z).any(axis=(1, 2))
-        m = cfg.joint_limit_margin
-        bad |= ((q < lower - m) | (q > upper + m)).any(axis=(1, 2))
-    return bad
+    c = divergence_causes(traj, z, lower, upper, cfg)
+    return c["non_finite"] | c["z_score"] | c["joint_limit"]
 
 
 def frozen(
