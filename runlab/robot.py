@@ -50,7 +50,8 @@ def resolve_model_path(entry: str = "g1") -> Path:
     return path
 
 
-def _mirror_name(name: str) -> str:
+def mirror_name(name: str) -> str:
+    """The left/right counterpart of a joint or body name (itself for midline names)."""
     if name.startswith("left_"):
         return "right_" + name[5:]
     if name.startswith("right_"):
@@ -126,7 +127,7 @@ def _mirror_map(names: tuple[str, ...], axes: np.ndarray) -> tuple[np.ndarray, n
     """Reflection through the sagittal (x-z) plane: a rotation about axis a maps to one about
     -M a (M = diag(1, -1, 1)) with the same angle, so pitch joints keep their sign and roll / yaw
     joints flip."""
-    perm = np.array([names.index(_mirror_name(n)) for n in names])
+    perm = np.array([names.index(mirror_name(n)) for n in names])
     reflect = np.array([1.0, -1.0, 1.0])
     sign = np.empty(len(names))
     for i, axis in enumerate(axes):

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import io
 import pickle
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +17,7 @@ import numpy as np
 
 from runlab.pipeline.errors import MotionFileError, SkippedFile
 from runlab.pipeline.motion import HumanMotion
+from runlab.pipeline.npz import READ_ERRORS, open_npz
 from runlab.pipeline.skeleton import ModelType, joint_names
 
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate")  # SMPL-H spelling, SMPL-X spelling
@@ -52,7 +51,6 @@ _ARRAY_GLOBALS = frozenset(
         ("numpy", "dtype"),
     }
 )
-_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError)
 
 
 def is_amass_file(path: Path) -> bool:
@@ -64,14 +62,7 @@ def read_amass(path: str | Path, root: str | Path | None = None) -> HumanMotion:
     """Read one AMASS clip; ``root`` (the dataset folder) makes ``meta['relative_path']``."""
     path = Path(path)
     _skip_by_name(path)
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise MotionFileError(path, None, "file not found") from None
-    except _READ_ERRORS as exc:
-        raise MotionFileError(path, None, f"not a readable npz archive ({exc})") from exc
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise MotionFileError(path, None, "is a single .npy array, not an npz archive of keys")
+    archive = open_npz(path)
     with archive:
         return _Reader(path, archive, root).motion()
 
@@ -115,7 +106,7 @@ class _Reader:
                     key, "stored as a pickled object array; runlab does not unpickle motion data"
                 ) from exc
             value = self._object_array(key)
-        except _READ_ERRORS as exc:
+        except READ_ERRORS as exc:
             raise self.fail(key, f"corrupt entry in the archive ({exc})") from exc
         self.cache[key] = value
         return value

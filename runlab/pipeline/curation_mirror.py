@@ -13,18 +13,14 @@ from typing import Any
 import numpy as np
 
 from runlab.robot import G1
+from runlab.robot import mirror_name as robot_mirror_name
 
 POS = np.array([1.0, -1.0, 1.0])
 QUAT = np.array([1.0, -1.0, 1.0, -1.0])
 COMMAND = np.array([1.0, -1.0, -1.0])
 
 
-def mirror_name(name: str) -> str:
-    if name.startswith("left_"):
-        return "right_" + name[5:]
-    if name.startswith("right_"):
-        return "left_" + name[6:]
-    return name
+mirror_name = robot_mirror_name
 
 
 def body_permutation(roles: tuple[str, ...] | list[str]) -> np.ndarray:

@@ -20,7 +20,6 @@ reproduces the stored body positions, and refuses the file if not, rather than m
 from __future__ import annotations
 
 import zipfile
-import zlib
 from pathlib import Path
 
 import mujoco
@@ -29,6 +28,7 @@ import numpy as np
 from runlab.pipeline.errors import MotionFileError
 from runlab.pipeline.formats import _checks
 from runlab.pipeline.formats.finite_diff import angular_velocity_world, linear_velocity
+from runlab.pipeline.npz import READ_ERRORS, open_npz
 from runlab.pipeline.robot_motion import RobotMotion
 from runlab.robot import NUM_JOINTS, load_g1
 
@@ -36,7 +36,6 @@ FORMAT = "mjlab-npz"
 REQUIRED = ("fps", "joint_pos", "body_pos_w", "body_quat_w")
 VELOCITIES = ("joint_vel", "body_lin_vel_w", "body_ang_vel_w")
 FK_TOLERANCE_M = 1e-3  # float32 storage is ~1e-6 m here; order or model mix-ups are centimetres
-_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, KeyError)
 
 
 def body_names() -> tuple[str, ...]:
@@ -106,7 +105,7 @@ class _Archive:
             raise MotionFileError(
                 self.path, key, f"cannot be read without unpickling ({exc})"
             ) from exc
-        except _READ_ERRORS as exc:
+        except READ_ERRORS as exc:
             raise MotionFileError(self.path, key, f"corrupt entry in the archive ({exc})") from exc
         if value.dtype.kind not in "iuf":
             raise MotionFileError(self.path, key, f"expected numbers, got dtype {value.dtype}")
@@ -133,14 +132,7 @@ def read_mjlab_npz(path: str | Path, check_fk: bool = True) -> RobotMotion:
     their own root and joints: the signature of another joint/body order or robot model.
     """
     path = Path(path)
-    try:
-        archive = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise MotionFileError(path, None, "file not found") from None
-    except _READ_ERRORS as exc:
-        raise MotionFileError(path, None, f"not a readable npz archive ({exc})") from exc
-    if not isinstance(archive, np.lib.npyio.NpzFile):
-        raise MotionFileError(path, None, "is a single .npy array, not an npz archive of keys")
+    archive = open_npz(path)
     with archive:
         npz = _Archive(path, archive)
         fps = _checks.positive_fps(path, "fps", npz.numeric("fps"))
