@@ -62,10 +62,30 @@ def _task(stage: Stage, ctx: StageContext, ran: dict[str, bool]) -> dict[str, An
         "actions": [action],
         "file_dep": stage.dependency_files(ctx),
         "targets": [str(ctx.summary_path(stage.name))],
-        "uptodate": [config_changed({"options": options, "data": str(ctx.data_root)})],
+        "uptodate": [
+            config_changed({"options": options, "data": str(ctx.data_root)}),
+            *(_file_unchanged(path) for path in stage.optional_inputs(ctx)),
+        ],
         "task_dep": list(stage.required(ctx)),
         "verbosity": 2,
     }
+
+
+def _digest(path: Path) -> str | None:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else None
+
+
+def _file_unchanged(path: Path):
+    """doit up-to-date check of a file that may be missing, evaluated after the dependencies ran."""
+    key = f"sha256:{path}"
+
+    def check(task, values) -> bool:
+        task.value_savers.append(lambda: {key: _digest(path)})
+        return values.get(key) == _digest(path)
+
+    return check
 
 
 def _run(stage: Stage, ctx: StageContext, force: bool) -> int:

@@ -19,8 +19,8 @@ def render(summary: dict[str, Any]) -> Table:
     s = summary.get("stages", {})
     table = Table(title="runlab: the whole chain on the default data", show_header=True)
     table.add_column("stage")
-    table.add_column("result")
-    table.add_column("where")
+    table.add_column("result", overflow="fold")
+    table.add_column("where", overflow="fold")
     fx = s.get("fixtures")
     table.add_row(
         "fixtures", f"{len(_get(fx, 'clips', default=[]))} clips", str(_get(fx, "out_dir"))

@@ -291,10 +291,8 @@ STAGES: tuple[Stage, ...] = (
             Option("--serve", "serve the web viewer on the recordings", None, False, "store_true"),
         ),
         # The curate summary changes whenever the store does; a new CMG run changes its own.
-        inputs=lambda ctx: (
-            [ctx.summary_path("curate")]
-            + [p for p in [ctx.summary_path("train-cmg")] if p.is_file()]
-        ),
+        inputs=lambda ctx: [ctx.summary_path("curate")],
+        optional_inputs=lambda ctx: [ctx.summary_path("train-cmg")],
         render=_lazy("runlab.review.review_stage:render"),
     ),
 )

@@ -53,6 +53,9 @@ class Stage:
     # Stages needed for this run; by default ``requires``. A stage given its own input can drop
     # the stage that would have made the default one.
     needs: Callable[[StageContext], tuple[str, ...]] | None = None
+    # Files that may not exist yet when the tasks are planned (another stage of the same run makes
+    # them): compared by content when the stage is checked, after its dependencies ran.
+    optional_inputs: Callable[[StageContext], list[Path]] = lambda ctx: []
 
     def required(self, ctx: StageContext) -> tuple[str, ...]:
         return self.needs(ctx) if self.needs else self.requires
