@@ -22,7 +22,7 @@ from runlab.review.config import load_review_config
 from runlab.review.recording import rrd_recording
 from runlab.review.robot_log import log_robot, send_body_poses
 from runlab.review.robot_model import body_poses, geometry_from_config, robot_geometry
-from runlab.review.rollout_view import PolicyRollout, read_rollouts, record_rollout
+from runlab.review.rollout_view import PolicyRollout, record_rollout
 from runlab.review.timeline import Timeline
 from runlab.review.verify import rrd_blueprint_count, rrd_contents, verify_rrd
 from runlab.robot import load_g1
@@ -129,8 +129,6 @@ def test_rollout_view_from_arrays(tmp_path, g1, geometry):
     assert {f"/{bp.REWARDS}/tracking", f"/{bp.REWARDS}/energy", f"/{bp.ROLLOUT_INFO}"} <= set(
         contents
     )
-    with pytest.raises(NotImplementedError, match="sim stage"):
-        read_rollouts(tmp_path / "x.mcap")
 
 
 def test_cmg_view_from_arrays_instances_one_shape_set_per_robot_set(tmp_path, g1, geometry):

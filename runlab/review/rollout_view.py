@@ -2,8 +2,8 @@
 actual velocity, and the reward terms.
 
 The view takes a :class:`PolicyRollout` (arrays), so it does not depend on how rollouts are
-stored. The sim stage (not built yet) will log rollouts to MCAP; ``read_rollouts`` is where its
-reader goes, turning each logged episode into a ``PolicyRollout``. Until then it raises.
+stored. The sim stage (not built yet) will log rollouts to MCAP; its reader will turn each logged
+episode into a ``PolicyRollout``.
 """
 
 from __future__ import annotations
@@ -40,14 +40,6 @@ class PolicyRollout:
     @property
     def n_frames(self) -> int:
         return int(self.qpos.shape[0])
-
-
-def read_rollouts(path: Path) -> list[PolicyRollout]:
-    """Episodes from a sim-stage MCAP file. The sim stage and its MCAP schema do not exist yet."""
-    raise NotImplementedError(
-        f"cannot read {path}: policy rollouts are logged to MCAP by the sim stage, which is not "
-        "built yet; build PolicyRollout arrays and call record_rollout meanwhile"
-    )
 
 
 def record_rollout(
