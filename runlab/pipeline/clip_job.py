@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +38,6 @@ class ClipOutcome:
     fps: float = 50.0
     seconds: float = 0.0
     error: str | None = None
-    notes: list[str] = field(default_factory=list)
 
 
 def clip_id_for(path: Path, root: Path) -> str:
@@ -73,7 +72,7 @@ def _human_skeleton(job: ClipJob, fps: float):
     return resample_skeleton(read_bvh(job.path), fps)
 
 
-def _robot_columns(result_motion, kin, contact, result_targets=None) -> dict[str, np.ndarray]:
+def _robot_columns(result_motion, kin, contact) -> dict[str, np.ndarray]:
     return {
         "root_pos": result_motion.root_pos,
         "root_quat": result_motion.root_quat,

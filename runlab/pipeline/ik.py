@@ -7,6 +7,7 @@ frame starts from the previous solution and iterates until the step is below a t
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import mink
@@ -98,8 +99,6 @@ class ClipIK:
         return q
 
     def solve(self, targets: IKTargets, fps: float) -> IKResult:
-        import time
-
         cfg = self.config.section("ik")
         n, k = targets.position.shape[:2]
         quats = Rotation.from_matrix(targets.rotation.reshape(-1, 3, 3)).as_quat(scalar_first=True)
