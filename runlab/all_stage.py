@@ -52,6 +52,30 @@ def render(summary: dict[str, Any]) -> Table:
         "; ".join(f"{c['name']}: {'ok' if c['ok'] else 'NOT MET'}" for c in ev_checks) or "-",
         str(_get(ev, "report")),
     )
+    tp = s.get("train-policy")
+    variants = _get(tp, "variants", default=[]) or []
+    table.add_row(
+        "train-policy",
+        "; ".join(
+            f"{v['variant']}: return {v['untrained']['mean_return']:.1f} → "
+            f"{v['trained']['mean_return']:.1f}, time to fall "
+            f"{v['untrained']['mean_length_s']:.1f} → {v['trained']['mean_length_s']:.1f} s"
+            for v in variants
+        )
+        or "-",
+        str(_get(tp, "run_dir")),
+    )
+    ep = s.get("eval-policy")
+    rows = [r for r in (_get(ep, "table", default=[]) or []) if not r["randomization"]]
+    table.add_row(
+        "eval-policy",
+        "; ".join(
+            f"{r['variant']}: survival {r['survival']:.2f}, E_vel {r['E_vel']:.2f} m/s"
+            for r in rows
+        )
+        or "-",
+        str(_get(ep, "report")),
+    )
     rv = s.get("review")
     table.add_row("review", f"{len(_get(rv, 'recordings', default=[]) or [])} recordings",
                   str(_get(rv, "out")))  # fmt: skip

@@ -31,6 +31,11 @@ def _source_files(ctx: StageContext) -> list[Path]:
     return sorted(p for p in root.rglob("*") if p.is_file())
 
 
+_SIM_MODULES = (
+    "actuators", "commands", "config", "env", "frames", "model", "observations", "physics_cpu",
+    "randomization", "rewards", "state", "variants",
+)  # fmt: skip
+
 JSON = Option("--json", "write the stage summary (counts, metrics, output locations) to this file")
 
 STAGES: tuple[Stage, ...] = (
@@ -238,6 +243,68 @@ STAGES: tuple[Stage, ...] = (
         render=_lazy("runlab.models.eval_cmg_stage:render"),
     ),
     Stage(
+        name="train-policy",
+        help="train the residual policy variants (rsl_rl PPO, LSTM, MuJoCo) on the frozen CMG",
+        run=_lazy("runlab.policy.train_stage:run"),
+        requires=("train-cmg",),
+        configs=("policy.toml", "sim/g1.toml", "sim/rewards.toml", "sim/randomization.toml"),
+        code=tuple(f"runlab/sim/{m}.py" for m in _SIM_MODULES)
+        + tuple(
+            f"runlab/policy/{m}.py"
+            for m in ("config", "train", "train_stage", "checkpoint", "rollout", "export")
+        ),
+        options=(
+            JSON,
+            Option("--cmg-run", "train-cmg run folder or name (default: the last train-cmg run)"),
+            Option("--config", "policy config under assets/ (default: policy.toml)"),
+            Option("--variants", "comma-separated variants (default: the config's run_variants)"),
+            Option(
+                "--set",
+                "override a value, e.g. --set train.iterations=20 or --set sim.episode.length_s=10",
+                str,
+                None,
+                "append",
+            ),
+            Option("--run-name", "run folder name (default: <cmg run>-<config hashes>)"),
+            Option(
+                "--resume",
+                "continue each variant from its last checkpoint (exact resume)",
+                None,
+                False,
+                "store_true",
+            ),
+        ),
+        inputs=lambda ctx: [ctx.summary_path("train-cmg")],
+        render=_lazy("runlab.policy.train_stage:render"),
+    ),
+    Stage(
+        name="eval-policy",
+        help="evaluate the policy variants (E_qpos, E_qvel, E_vel, FD, survival) with MCAP logs",
+        run=_lazy("runlab.policy.eval_stage:run"),
+        requires=("train-policy",),
+        configs=("policy.toml",),
+        code=tuple(f"runlab/sim/{m}.py" for m in (*_SIM_MODULES, "episode", "mcap_log"))
+        + tuple(
+            f"runlab/policy/{m}.py"
+            for m in ("evaluate", "eval_stage", "metrics", "rollout", "schedules", "plots")
+        ),
+        options=(
+            JSON,
+            Option("--run", "train-policy run folder or name (default: the last one)"),
+            Option("--variants", "comma-separated variants to evaluate (default: all trained)"),
+            Option("--store", "clip store folder (default: <data>/store)"),
+            Option(
+                "--set",
+                "override an eval value, e.g. --set eval.episodes_per_schedule=8",
+                str,
+                None,
+                "append",
+            ),
+        ),
+        inputs=lambda ctx: [ctx.summary_path("train-policy")],
+        render=_lazy("runlab.policy.eval_stage:render"),
+    ),
+    Stage(
         name="review",
         help="Rerun recordings (.rrd, headless) of the store version, its clips and CMG sweeps",
         run=_lazy("runlab.review.review_stage:run"),
@@ -278,6 +345,10 @@ STAGES: tuple[Stage, ...] = (
             ),
             Option("--cmg-run", "train-cmg run folder or name (default: the newest run)"),
             Option(
+                "--policy-eval",
+                "eval-policy run folder whose MCAP episodes to record (default: the last one)",
+            ),
+            Option(
                 "--set",
                 "override a review config value, e.g. --set clips.count=10",
                 str,
@@ -292,7 +363,10 @@ STAGES: tuple[Stage, ...] = (
         ),
         # The curate summary changes whenever the store does; a new CMG run changes its own.
         inputs=lambda ctx: [ctx.summary_path("curate")],
-        optional_inputs=lambda ctx: [ctx.summary_path("train-cmg")],
+        optional_inputs=lambda ctx: [
+            ctx.summary_path("train-cmg"),
+            ctx.summary_path("eval-policy"),
+        ],
         render=_lazy("runlab.review.review_stage:render"),
     ),
 )

@@ -2,8 +2,9 @@
 
 Writes ``.rrd`` files headless under ``<data>/runs/review/v<store version>/`` (or ``--out``):
 ``store.rrd``, ``clips/<clip id>.rrd`` and, when a train-cmg run exists, ``cmg.rrd``; each is
-checked with ``rerun rrd verify``. ``--spawn`` opens them in the native viewer, ``--serve`` hosts
-the web viewer on them until interrupted. Policy rollouts join once the sim stage logs them.
+``rollouts/<variant>/<episode>.rrd`` for policy episodes read back from the latest eval-policy
+MCAP files; each is checked with ``rerun rrd verify``. ``--spawn`` opens them in the native
+viewer, ``--serve`` hosts the web viewer on them until interrupted.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ def _clip_path(out: Path, clip_id: str) -> Path:
 def _clear(out: Path) -> None:
     """Remove the recordings of an earlier run in ``out`` (only files this stage writes)."""
     shutil.rmtree(out / "clips", ignore_errors=True)
+    shutil.rmtree(out / "rollouts", ignore_errors=True)
     for name in ("store.rrd", "cmg.rrd", "run.json"):
         (out / name).unlink(missing_ok=True)
 
@@ -80,6 +82,39 @@ def _cmg_recording(ctx: StageContext, store, version: int, out: Path, g1, geomet
     return record_cmg(out / "cmg.rrd", sweep, geometry, g1, config, notes) | {"view": "cmg"}, None
 
 
+def policy_eval_dir(ctx: StageContext) -> Path | None:
+    """``--policy-eval`` (a folder), else the run of the last eval-policy summary, else None."""
+    given = ctx.options.get("policy_eval")
+    if given:
+        return Path(given)
+    summary = ctx.summary_path("eval-policy")
+    if not summary.is_file():
+        return None
+    return Path(json.loads(summary.read_text())["run_dir"])
+
+
+def _rollout_recordings(ctx: StageContext, out: Path, g1, geometry, config):
+    from runlab.review.rollout_view import load_rollouts, record_rollout
+
+    folder = policy_eval_dir(ctx)
+    if folder is None or not folder.is_dir():
+        return [], "policy rollouts: no eval-policy run yet (python workflow.py eval-policy)"
+    wanted = set(config.section("rollouts")["schedules"])
+    files = sorted(p for p in folder.glob("*/mcap/*/*.mcap") if p.stem.rsplit("-", 1)[0] in wanted)
+    if not files:
+        return [], f"policy rollouts: no MCAP episodes of {sorted(wanted)} under {folder}"
+    done = []
+    for path, rollout in zip(files, load_rollouts(files), strict=True):
+        variant, setting = path.parts[-4], path.parts[-2]
+        target = out / "rollouts" / variant / f"{setting}-{path.stem}.rrd"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        done.append(
+            record_rollout(target, rollout, geometry, g1, config)
+            | {"view": "rollout", "mcap": str(path)}
+        )
+    return done, None
+
+
 def run(ctx: StageContext) -> dict[str, Any]:
     import runlab
     from runlab.datasets.store import ClipStore
@@ -108,7 +143,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
         recordings.append(cmg)
     if note:
         notes.append(note)
-    notes.append("policy rollouts: not recorded yet (the sim stage that logs them is not built)")
+    rollouts, note = _rollout_recordings(ctx, out, g1, geometry, config)
+    recordings += rollouts
+    if note:
+        notes.append(note)
     for rec in recordings:
         verify_rrd(rec["path"])
         rec["verified"] = True

@@ -2,12 +2,13 @@
 actual velocity, and the reward terms.
 
 The view takes a :class:`PolicyRollout` (arrays), so it does not depend on how rollouts are
-stored. The sim stage (not built yet) will log rollouts to MCAP; its reader will turn each logged
-episode into a ``PolicyRollout``.
+stored. Policy evaluation logs each episode to MCAP (:mod:`runlab.sim.mcap_log`);
+:func:`load_rollouts` reads those files back as ``PolicyRollout`` objects for this view.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -86,3 +87,15 @@ def record_rollout(
         "frames": n,
         "rewards": sorted(rollout.rewards),
     }
+
+
+def load_rollouts(folder_or_files: str | Path | Iterable[str | Path]) -> list[PolicyRollout]:
+    """The MCAP episodes in a folder (sorted by name), in one file, or in a list of files and
+    folders, as rollouts. A bad file raises ``runlab.sim.mcap_log.EpisodeFileError``."""
+    from runlab.sim.mcap_log import read_episode, read_episodes  # the sim side stays optional
+
+    items = [folder_or_files] if isinstance(folder_or_files, str | Path) else folder_or_files
+    episodes = []
+    for item in map(Path, items):
+        episodes.extend(read_episodes(item) if item.is_dir() else [read_episode(item)])
+    return [episode.to_policy_rollout() for episode in episodes]

@@ -1,0 +1,1 @@
+"""The residual policy: training with rsl_rl, evaluation, export and the sim2sim player."""

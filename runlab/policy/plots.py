@@ -1,0 +1,91 @@
+"""The eval-policy figures: commanded vs actual speed on the ramp, reward curves of training,
+and the velocity error per commanded-speed bin."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+
+def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path) -> Path:
+    """``ramps[variant][setting]`` holds command, velocity and valid of the ramp episode."""
+    settings = sorted({s for r in ramps.values() for s in r})
+    fig, axes = plt.subplots(1, len(settings), figsize=(6 * len(settings), 4), squeeze=False)
+    for ax, setting in zip(axes[0], settings, strict=True):
+        drawn_cmd = False
+        for variant, r in ramps.items():
+            if setting not in r:
+                continue
+            d = r[setting]
+            t = np.arange(len(d["command"])) / 50.0
+            if not drawn_cmd:
+                ax.plot(t, d["command"][:, 0], "k--", label="commanded vx")
+                drawn_cmd = True
+            v = np.where(d["valid"], d["velocity"][:, 0], np.nan)
+            ax.plot(t, v, label=f"{variant}")
+        ax.set(
+            title=f"0 → 2.5 → 0 m/s ramp, {setting.replace('_', ' ')}",
+            xlabel="time (s)",
+            ylabel="forward speed (m/s)",
+        )
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def reward_curves(histories: dict[str, Path], path: Path) -> Path:
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    for variant, hpath in histories.items():
+        rows = json.loads(Path(hpath).read_text())["history"]
+        steps = [r["env_steps"] for r in rows]
+        wall = [r["wall_s"] for r in rows]
+        rew = [r["mean_reward_per_step"] for r in rows]
+        a.plot(steps, rew, label=variant)
+        b.plot(wall, rew, label=variant)
+    a.set(xlabel="environment steps", ylabel="mean reward per step", title="training efficiency")
+    b.set(xlabel="wall-clock (s)", ylabel="mean reward per step", title="against wall-clock")
+    for ax in (a, b):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def velocity_error_bins(results: dict[str, Any], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7, 4))
+    variants = list(results)
+    width = 0.8 / max(1, len(variants))
+    for k, variant in enumerate(variants):
+        bins = results[variant]["settings"]["randomization_off"]["E_vel_per_speed_bin"]
+        x = np.arange(len(bins)) + k * width
+        ax.bar(
+            x,
+            [b["E_vel"] if b["E_vel"] is not None else np.nan for b in bins],
+            width,
+            label=variant,
+        )
+    labels = [f"{b['vx_lo']:.2g}–{b['vx_hi']:.2g}" for b in bins]
+    ax.set_xticks(np.arange(len(labels)) + 0.4 - width / 2, labels)
+    ax.set(
+        xlabel="commanded vx bin (m/s)",
+        ylabel="E_vel (m/s)",
+        title="velocity error per speed bin (randomisation off)",
+    )
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

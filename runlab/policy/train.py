@@ -1,0 +1,212 @@
+"""Train one policy variant with rsl_rl's ``OnPolicyRunner`` on the batched G1 environment.
+
+Around the standard runner: an untrained-vs-trained check on fixed commands (so "it learned" is a
+measured statement), full checkpoints with exact resume, a JSON training history (reward and
+episode length against environment steps and wall-clock time), and the ONNX export.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rich.progress import Progress
+
+from runlab.models.checkpoint import Generator
+from runlab.policy.checkpoint import load_checkpoint, restore, save_checkpoint
+from runlab.policy.config import PolicyConfig
+from runlab.policy.export import export_policy
+from runlab.policy.rollout import policy_act_fn, run_episodes
+from runlab.sim.config import SimConfig
+from runlab.sim.env import G1Env
+from runlab.sim.model import SimModel, build_sim_model
+
+
+def check_schedule(n: int, vx_max: float = 2.5):
+    """Fixed commands for the untrained/trained check: speeds across the range, some turning."""
+    vx = torch.linspace(0.0, vx_max, n)
+    wz = torch.tensor([0.0, 0.3, 0.0, -0.3]).repeat((n + 3) // 4)[:n]
+    table = torch.stack([vx, torch.zeros(n), wz], -1)
+    return lambda steps: table
+
+
+def quick_check(
+    policy,
+    sim_cfg: SimConfig,
+    sim: SimModel,
+    gen: Generator | None,
+    variant,
+    pcfg: PolicyConfig,
+    progress: Progress | None,
+    label: str,
+) -> dict[str, Any]:
+    """Mean episode return, length and survival of ``policy`` with randomisation off."""
+    t = pcfg.train
+    n = int(t["baseline_episodes"])
+    cfg = sim_cfg.with_overrides(["randomization.enabled=false"])
+    env = G1Env(cfg, gen, variant, n, seed=1234, nthread=pcfg.env["threads"], sim=sim)
+    env.set_command_schedule(check_schedule(n))
+    steps = round(float(t["baseline_episode_s"]) / env.control_dt)
+    try:
+        ep = run_episodes(env, policy_act_fn(policy), steps, progress=progress, label=label)
+    finally:
+        env.close()
+        policy.reset()  # the check's batch size must not leak into training's recurrent state
+    seconds = ep.lengths / ep.fps
+    return {
+        "episodes": n,
+        "episode_s": steps / ep.fps,
+        "mean_return": float(ep.returns().mean()),
+        "mean_reward_per_step": float(ep.returns().sum() / max(1, ep.lengths.sum())),
+        "mean_length_s": float(seconds.mean()),
+        "survival": float(1.0 - ep.fell.mean()),
+    }
+
+
+def train_variant(
+    pcfg: PolicyConfig,
+    sim_cfg: SimConfig,
+    gen: Generator | None,
+    variant_name: str,
+    out: Path,
+    resume: bool = False,
+    progress: Progress | None = None,
+    sim: SimModel | None = None,
+) -> dict[str, Any]:
+    from rsl_rl.runners import OnPolicyRunner
+
+    variant = pcfg.variant(variant_name)
+    envc, t = pcfg.env, pcfg.train
+    seed = int(pcfg.raw["seed"])
+    torch.manual_seed(seed)
+    np.random.seed(seed)
+    sim = sim or build_sim_model(sim_cfg)
+    env = G1Env(
+        sim_cfg,
+        gen,
+        variant,
+        int(envc["num_envs"]),
+        seed=seed,
+        backend=envc["backend"],
+        nthread=envc["threads"],
+        device=envc["device"],
+        sim=sim,
+    )
+    out.mkdir(parents=True, exist_ok=True)
+    ckpt = out / "checkpoints" / "last.pt"
+    history_path = out / "history.json"
+    log = (out / "rsl_rl.log").open("a")
+    try:
+        with contextlib.redirect_stdout(log):
+            runner = OnPolicyRunner(
+                env,
+                pcfg.runner_cfg(variant_name),
+                log_dir=str(out / "tensorboard"),
+                device=envc["device"],
+            )
+        state: dict[str, Any] = {"history": [], "untrained": None, "wall_s": 0.0}
+        if resume and ckpt.is_file():
+            restore(runner, env, load_checkpoint(ckpt))
+            state = json.loads(history_path.read_text())
+        else:
+            state["untrained"] = quick_check(
+                runner.alg.get_policy(),
+                sim_cfg,
+                sim,
+                gen,
+                variant,
+                pcfg,
+                progress,
+                f"{variant_name}: untrained check",
+            )
+            runner.alg.train_mode()
+        done = (
+            0
+            if runner.current_learning_iteration is None
+            else runner.current_learning_iteration + 1
+        )
+        total = int(t["iterations"])
+        task = (
+            progress.add_task(f"train {variant_name}", total=total, completed=done)
+            if progress
+            else None
+        )
+        samples = int(pcfg.raw["runner"]["num_steps_per_env"]) * env.num_envs
+        started = time.perf_counter() - float(state["wall_s"])
+        save_every = int(t["save_interval"])
+
+        def on_iteration(r, it: int, loss: dict, stats: dict) -> None:
+            finished, env.finished = env.finished, []
+            totals = dict(env.totals)
+            env.totals.update(reward=0.0, steps=0)
+            wall = time.perf_counter() - started
+            state["wall_s"] = wall
+            state["history"].append(
+                {
+                    "iteration": it,
+                    "env_steps": (it + 1) * samples,
+                    "wall_s": round(wall, 2),
+                    "mean_reward_per_step": totals["reward"] / max(1, totals["steps"]),
+                    "episodes_finished": len(finished),
+                    "mean_episode_length_s": (
+                        float(np.mean([e["length"] for e in finished])) * env.control_dt
+                        if finished
+                        else None
+                    ),
+                    "fall_fraction": (
+                        float(np.mean([e["fell"] for e in finished])) if finished else None
+                    ),
+                    "loss": {k: float(v) for k, v in loss.items()},
+                }
+            )
+            if (it + 1) % save_every == 0 or it + 1 == total:
+                save_checkpoint(ckpt, r, env, {"variant": variant_name})
+                _write_json(history_path, state)
+            if progress is not None and task is not None:
+                progress.update(task, completed=it + 1)
+
+        runner.iteration_callbacks.append(on_iteration)
+        if total > done:
+            with contextlib.redirect_stdout(log):
+                runner.learn(total - done)
+        trained = quick_check(
+            runner.alg.get_policy(),
+            sim_cfg,
+            sim,
+            gen,
+            variant,
+            pcfg,
+            progress,
+            f"{variant_name}: trained check",
+        )
+        onnx = export_policy(runner, out)
+        result = {
+            "variant": variant_name,
+            "description": variant.description,
+            "iterations": total,
+            "env_steps": total * samples,
+            "wall_s": round(float(state["wall_s"]), 1),
+            "samples_per_s": total * samples / max(1e-9, float(state["wall_s"])),
+            "untrained": state["untrained"],
+            "trained": trained,
+            "checkpoint": str(ckpt),
+            "onnx": onnx,
+            "tensorboard": str(out / "tensorboard"),
+        }
+        _write_json(history_path, state)
+        _write_json(out / "result.json", result)
+        return result
+    finally:
+        env.close()
+        log.close()
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=float) + "\n")
+    tmp.replace(path)

@@ -1,0 +1,64 @@
+"""The simulator's configuration: ``assets/sim/*.toml`` merged into one dict, with overrides.
+
+Kept as plain data (what the TOML says) plus a few typed accessors, so a run's full configuration
+can be stored next to its checkpoints and hashed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from runlab.config import config_hash, load_toml
+from runlab.models.config import apply_overrides
+
+SIM_FILES = {
+    "sim": "sim/g1.toml",
+    "rewards": "sim/rewards.toml",
+    "randomization": "sim/randomization.toml",
+}
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    raw: dict[str, Any]
+
+    @property
+    def sim(self) -> dict[str, Any]:
+        return self.raw["sim"]
+
+    @property
+    def rewards(self) -> dict[str, Any]:
+        return self.raw["rewards"]
+
+    @property
+    def randomization(self) -> dict[str, Any]:
+        return self.raw["randomization"]
+
+    @property
+    def physics_dt(self) -> float:
+        return float(self.sim["physics"]["timestep"])
+
+    @property
+    def decimation(self) -> int:
+        return int(self.sim["physics"]["decimation"])
+
+    @property
+    def control_dt(self) -> float:
+        return self.physics_dt * self.decimation
+
+    @property
+    def episode_steps(self) -> int:
+        return round(float(self.sim["episode"]["length_s"]) / self.control_dt)
+
+    def hash(self) -> str:
+        return config_hash(self.raw)
+
+    def with_overrides(self, overrides: list[str] | None) -> SimConfig:
+        return SimConfig(apply_overrides(self.raw, overrides))
+
+
+def load_sim_config(overrides: list[str] | None = None) -> SimConfig:
+    """The default simulator configuration; overrides as ``sim.episode.length_s=10``."""
+    raw = {key: load_toml(name) for key, name in SIM_FILES.items()}
+    return SimConfig(apply_overrides(raw, overrides))

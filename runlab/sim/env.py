@@ -1,0 +1,441 @@
+"""The batched G1 residual-policy environment (rsl_rl ``VecEnv``).
+
+One control step: the policy's action is added to the frozen CMG's next reference (or to the
+default pose for the direct-tracking and no-prior variants), clipped to the joint limits and held
+by the PD actuators for ``decimation`` physics steps (with the sampled latency); then rewards,
+terminations, resets of finished environments, command redraws and the CMG's next step. The
+physics backend is swappable (C MuJoCo threads or MuJoCo Warp); everything else here is shared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from runlab.models.checkpoint import Generator
+from runlab.models.inference import CMGRuntime
+from runlab.sim import frames
+from runlab.sim.actuators import match_joints
+from runlab.sim.commands import CommandSampler
+from runlab.sim.config import SimConfig
+from runlab.sim.model import SimModel, build_sim_model
+from runlab.sim.observations import ObservationInputs, actor_observation, critic_observation
+from runlab.sim.randomization import sample_params
+from runlab.sim.rewards import (
+    RewardInputs,
+    RewardSpec,
+    reward_spec_from_config,
+    reward_terms,
+    total_reward,
+)
+from runlab.sim.state import PhysicsParams
+from runlab.sim.variants import Variant
+
+ACTION_CLIP = 10.0  # raw policy outputs beyond this are clipped before scaling
+
+
+@dataclass
+class StepRecord:
+    """What one step produced, for evaluation and MCAP logging (tensors, N environments)."""
+
+    qpos: torch.Tensor
+    qvel: torch.Tensor
+    joint_torque: torch.Tensor
+    q_ref: torch.Tensor
+    qd_ref: torch.Tensor
+    command: torch.Tensor
+    velocity: torch.Tensor  # (vx, vy) heading frame, ωz
+    action: torch.Tensor
+    joint_target: torch.Tensor
+    reward: torch.Tensor
+    terms: dict[str, torch.Tensor] = field(default_factory=dict)
+    terminated: torch.Tensor | None = None
+    time_out: torch.Tensor | None = None
+
+
+def lowest_foot_point(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> float:
+    """Height of the lowest point of the feet's capsules/spheres after ``mj_forward``."""
+    low = np.inf
+    for g in geoms:
+        z, r = data.geom_xpos[g, 2], model.geom_size[g, 0]
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            axis_z = data.geom_xmat[g].reshape(3, 3)[2, 2]
+            z -= abs(axis_z) * model.geom_size[g, 1]
+        low = min(low, z - r)
+    return float(low)
+
+
+class G1Env(VecEnv):
+    def __init__(
+        self,
+        cfg: SimConfig,
+        generator: Generator | None,
+        variant: Variant,
+        num_envs: int,
+        seed: int = 0,
+        backend: str = "cpu",
+        nthread: int | None = None,
+        device: str = "cpu",
+        sim: SimModel | None = None,
+    ):
+        self.cfg = cfg.raw
+        self.sim_cfg = cfg
+        self.variant = variant
+        self.num_envs = num_envs
+        self.num_actions = 29
+        self.device = device
+        self.max_episode_length = cfg.episode_steps
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
+        self.control_dt = cfg.control_dt
+        self.gen = torch.Generator().manual_seed(seed)
+        self.sim = sim or build_sim_model(cfg)
+        self.physics = _make_physics(backend, self.sim, num_envs, cfg.decimation, nthread)
+        g1 = self.sim.g1
+        if generator is None and variant.use_cmg:
+            raise ValueError(f"variant {variant.name} needs a CMG checkpoint")
+        self.cmg = CMGRuntime(generator, num_envs, seed=seed) if generator is not None else None
+        standing = (
+            generator.standing.float()
+            if generator is not None
+            else torch.as_tensor(np.r_[g1.default_qpos("default")[7:], np.zeros(29)]).float()
+        )
+        self.q_default = torch.as_tensor(g1.default_qpos("default")[7:], dtype=torch.float32)
+        self.lower = torch.as_tensor(g1.lower, dtype=torch.float32)
+        self.upper = torch.as_tensor(g1.upper, dtype=torch.float32)
+        self.action_scale = torch.as_tensor(self.sim.actuation.action_scale, dtype=torch.float32)
+        self.reward_spec = self._reward_spec()
+        self.reward_dt = self.control_dt if cfg.rewards.get("dt_scale", False) else 1.0
+        self.command_schedule = None
+        self.totals = {"reward": 0.0, "steps": 0}  # running sums the trainer reads and clears
+        self.commands = CommandSampler(cfg.sim["commands"], num_envs, self.control_dt, self.gen)
+        episode = cfg.sim["episode"]
+        self.min_height = float(episode["min_base_height"])
+        self.min_up = float(np.cos(np.deg2rad(episode["max_tilt_deg"])))
+        self.start_qpos, self.start_qvel = self._standing_state(standing, episode)
+        self.start_motion = standing
+        # buffers
+        n = num_envs
+        self.action = torch.zeros((n, 29))
+        self.action_prev = torch.zeros((n, 29))
+        self.action_prev2 = torch.zeros((n, 29))
+        self.target = torch.zeros((n, 29))
+        self.qd_prev = torch.zeros((n, 29))
+        self.ref = torch.zeros((n, 58))
+        self.episode_sums: dict[str, torch.Tensor] = {}
+        self.episode_return = torch.zeros(n)
+        self.finished: list[dict] = []  # per finished episode: return, length, fell
+        self.params = {
+            name: torch.zeros(n, dtype=torch.long if name == "delay_substeps" else torch.float32)
+            for name in PhysicsParams.__dataclass_fields__
+        }
+        self.reset_all()
+
+    # -- setup ----------------------------------------------------------------------------------
+    def _reward_spec(self) -> RewardSpec:
+        rewards = self.sim_cfg.rewards
+        dev = match_joints(self.sim.g1.joint_names, self.sim_cfg.sim["joint_deviation"]["joints"])
+        spec = reward_spec_from_config(
+            rewards,
+            self.sim_cfg.sim["feet"]["force_threshold"],
+            self.sim.g1.lower,
+            self.sim.g1.upper,
+            self.q_default,
+            dev,
+        )
+        weights = dict(spec.weights)
+        if not self.variant.use_cmg:
+            weights["qpos"] = weights["qvel"] = 0.0
+        for name, w in self.variant.reward_weights.items():
+            if name not in weights:
+                raise KeyError(f"variant {self.variant.name}: unknown reward term {name!r}")
+            weights[name] = float(w)
+        return RewardSpec(**{**spec.__dict__, "weights": weights})
+
+    def _standing_state(self, motion: torch.Tensor, episode: dict) -> tuple[np.ndarray, np.ndarray]:
+        """The reset state: the prior's standing frame, feet just touching the floor."""
+        m = self.sim.model
+        d = mujoco.MjData(m)
+        qpos = np.zeros(m.nq)
+        qpos[2], qpos[3] = 0.8, 1.0
+        qpos[self.sim.qpos_adr] = motion[:29].double().numpy()
+        d.qpos[:] = qpos
+        mujoco.mj_forward(m, d)
+        qpos[2] -= lowest_foot_point(m, d, self.sim.foot_geoms) - float(
+            episode["spawn_height_margin"]
+        )
+        qvel = np.zeros(m.nv)
+        return qpos, qvel
+
+    # -- VecEnv ---------------------------------------------------------------------------------
+    def get_observations(self) -> TensorDict:
+        return self._obs
+
+    def set_command_schedule(self, schedule) -> None:
+        """Fixed commands for evaluation: ``schedule(steps (N,)) -> (N, 3)`` replaces the random
+        redraws (None restores them); takes effect from the next reset."""
+        self.command_schedule = schedule
+
+    def _next_commands(self) -> None:
+        if self.command_schedule is None:
+            self.commands.tick()
+        else:
+            self.commands.command = self.command_schedule(self.episode_length_buf).float()
+
+    def reset_all(self) -> None:
+        ids = torch.arange(self.num_envs)
+        self._reset(ids)
+        if self.command_schedule is not None:
+            self._next_commands()
+        self._advance_reference(ids_reset=ids)
+        self._state = self.physics.read()
+        self._obs = self._observe(self._state)
+
+    def _reset(self, ids: torch.Tensor) -> None:
+        if len(ids) == 0:
+            return
+        k = len(ids)
+        params = sample_params(
+            self.sim_cfg.randomization,
+            k,
+            self.sim.nominal_mass,
+            self.sim_cfg.physics_dt,
+            self.gen,
+            float(self.sim.model.geom_friction[self.sim.floor_geom, 0]),
+        )
+        idx = ids.numpy()
+        self.physics.set_params(idx, params)
+        for name in self.params:
+            self.params[name][ids] = getattr(params, name).to(self.params[name].dtype)
+        self.physics.set_state(
+            idx, np.repeat(self.start_qpos[None], k, 0), np.repeat(self.start_qvel[None], k, 0)
+        )
+        if self.cmg is not None:
+            self.cmg.reset(ids, self.start_motion.expand(k, 58))
+        q0 = torch.as_tensor(self.start_qpos[self.sim.qpos_adr], dtype=torch.float32)
+        self.target[ids] = q0
+        self.action[ids] = 0.0
+        self.action_prev[ids] = 0.0
+        self.action_prev2[ids] = 0.0
+        self.qd_prev[ids] = 0.0
+        self.episode_length_buf[ids] = 0
+        self.episode_return[ids] = 0.0
+        for v in self.episode_sums.values():
+            v[ids] = 0.0
+        self.commands.draw(ids)
+
+    def _advance_reference(self, ids_reset: torch.Tensor | None = None) -> None:
+        """The CMG's next frame under the current command: the reference of the next action."""
+        if self.cmg is None:
+            self.ref[:] = torch.cat([self.q_default, torch.zeros(29)]).expand(self.num_envs, 58)
+            return
+        self.ref = self.cmg.step(self.commands.command).clone()
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        a = actions.detach().to("cpu", torch.float32).clamp(-ACTION_CLIP, ACTION_CLIP)
+        q_ref, qd_ref = self.ref[:, :29], self.ref[:, 29:]
+        base = q_ref if self.variant.residual else self.q_default.expand_as(a)
+        target = torch.clamp(base + self.action_scale * a, self.lower, self.upper)
+        self.physics.step(target.double().numpy(), self.target.double().numpy())
+        self.target = target
+        state = self.physics.read()
+        self.action_prev2, self.action_prev, self.action = self.action_prev, self.action, a
+        self.episode_length_buf += 1
+
+        kin = _kinematics(state)
+        q, qd = state.qpos[:, 7:], state.qvel[:, 6:]
+        qdd = (qd - self.qd_prev) / self.control_dt
+        self.qd_prev = qd
+        terminated = (state.qpos[:, 2] < self.min_height) | (-kin["gravity_b"][:, 2] < self.min_up)
+        terminated |= ~torch.isfinite(state.qpos).all(-1)
+        time_out = self.episode_length_buf >= self.max_episode_length
+        terms = reward_terms(
+            RewardInputs(
+                q=q,
+                qd=qd,
+                qdd=qdd,
+                q_ref=q_ref,
+                qd_ref=qd_ref,
+                v_xy=kin["v_heading"],
+                wz=kin["wz"],
+                command=self.commands.command,
+                gravity_b=kin["gravity_b"],
+                omega_b=kin["omega_b"],
+                torque=state.joint_torque,
+                action=a,
+                action_prev=self.action_prev,
+                action_prev2=self.action_prev2,
+                terminated=terminated,
+                foot_vel=state.foot_vel,
+                foot_contact=state.foot_contact,
+                foot_force=state.foot_force,
+            ),
+            self.reward_spec,
+        )
+        reward = total_reward(terms, self.reward_spec) * self.reward_dt
+        reward = torch.nan_to_num(reward, nan=0.0, posinf=0.0, neginf=0.0)
+        self.last_record = StepRecord(
+            qpos=state.qpos,
+            qvel=state.qvel,
+            joint_torque=state.joint_torque,
+            q_ref=q_ref.clone(),
+            qd_ref=qd_ref.clone(),
+            command=self.commands.command.clone(),
+            velocity=torch.cat([kin["v_heading"], kin["wz"][:, None]], -1),
+            action=a,
+            joint_target=target,
+            reward=reward,
+            terms=terms,
+            terminated=terminated,
+            time_out=time_out & ~terminated,
+        )
+        dones = terminated | time_out
+        extras = self._bookkeeping(terms, reward, dones, terminated)
+        extras["time_outs"] = time_out & ~terminated
+        done_ids = torch.nonzero(dones).flatten()
+        self._reset(done_ids)
+        self._next_commands()
+        self._advance_reference()
+        if len(done_ids):
+            state = self.physics.read()
+        self._state = state
+        self._obs = self._observe(state)
+        return self._obs, reward, dones, extras
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _bookkeeping(self, terms, reward, dones, terminated) -> dict:
+        for name, value in terms.items():
+            if name not in self.episode_sums:
+                self.episode_sums[name] = torch.zeros(self.num_envs)
+            self.episode_sums[name] += self.reward_spec.weights[name] * value * self.reward_dt
+        self.episode_return += reward
+        self.totals["reward"] += float(reward.sum())
+        self.totals["steps"] += self.num_envs
+        log: dict[str, torch.Tensor] = {}
+        ids = torch.nonzero(dones).flatten()
+        if len(ids):
+            seconds = self.episode_length_buf[ids].float() * self.control_dt
+            for name, value in self.episode_sums.items():
+                log[f"Episode_Reward/{name}"] = (value[ids] / seconds).mean()
+            log["Episode_Termination/fell"] = terminated[ids].float().mean()
+            for i in ids.tolist():
+                self.finished.append(
+                    {
+                        "return": float(self.episode_return[i]),
+                        "length": int(self.episode_length_buf[i]),
+                        "fell": bool(terminated[i]),
+                    }
+                )
+        return {"log": log}
+
+    def _observe(self, state) -> TensorDict:
+        kin = _kinematics(state)
+        x = ObservationInputs(
+            omega_b=kin["omega_b"],
+            gravity_b=kin["gravity_b"],
+            command=self.commands.command,
+            q=state.qpos[:, 7:],
+            qd=state.qvel[:, 6:],
+            last_action=self.action,
+            v_b=kin["v_b"],
+            q_ref=self.ref[:, :29],
+            qd_ref=self.ref[:, 29:],
+        )
+        actor = actor_observation(x, self.q_default)
+        asym = self.variant.asymmetric
+        if asym and not self.variant.use_cmg:
+            critic = torch.cat([actor, kin["v_b"]], -1)  # no prior to show the critic
+        else:
+            critic = critic_observation(x, self.q_default, actor, asym)
+        obs = TensorDict({"actor": actor, "critic": critic}, batch_size=[self.num_envs])
+        return obs.to(self.device)
+
+    def reward_spec_active(self) -> list[str]:
+        """The reward terms this variant computes (non-zero weights)."""
+        return [k for k, w in self.reward_spec.weights.items() if w != 0.0]
+
+    # -- exact resume -----------------------------------------------------------------------
+    _BUFFERS = (
+        "action",
+        "action_prev",
+        "action_prev2",
+        "target",
+        "qd_prev",
+        "ref",
+        "episode_length_buf",
+        "episode_return",
+    )
+
+    def state_dict(self) -> dict:
+        """Everything the next step depends on, as tensors (``torch.load(weights_only=True)``)."""
+        out = {name: getattr(self, name).clone() for name in self._BUFFERS}
+        out["episode_sums"] = {k: v.clone() for k, v in self.episode_sums.items()}
+        out["params"] = {k: v.clone() for k, v in self.params.items()}
+        out["physics"] = torch.as_tensor(self.physics.get_state())
+        out["command"] = self.commands.command.clone()
+        out["countdown"] = self.commands.countdown.clone()
+        out["rng"] = self.gen.get_state()
+        out["obs_actor"] = self._obs["actor"].clone()
+        out["obs_critic"] = self._obs["critic"].clone()
+        if self.cmg is not None:
+            out["cmg_motion"] = self.cmg.motion.clone()
+            out["cmg_z"] = self.cmg._z.clone()
+            out["cmg_rng"] = self.cmg.generator.get_state()
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in self._BUFFERS:
+            setattr(self, name, state[name].clone())
+        self.episode_sums = {k: v.clone() for k, v in state["episode_sums"].items()}
+        self.params = {k: v.clone() for k, v in state["params"].items()}
+        ids = np.arange(self.num_envs)
+        self.physics.set_params(ids, PhysicsParams(**self.params))
+        self.physics.restore_state(state["physics"].numpy())
+        self.commands.command = state["command"].clone()
+        self.commands.countdown = state["countdown"].clone()
+        self.gen.set_state(state["rng"])
+        if self.cmg is not None:
+            self.cmg.motion = state["cmg_motion"].clone()
+            self.cmg._z = state["cmg_z"].clone()
+            self.cmg.generator.set_state(state["cmg_rng"])
+        self._obs = TensorDict(
+            {"actor": state["obs_actor"].clone(), "critic": state["obs_critic"].clone()},
+            batch_size=[self.num_envs],
+        ).to(self.device)
+
+    def close(self) -> None:
+        self.physics.close()
+
+
+def _kinematics(state) -> dict[str, torch.Tensor]:
+    quat = state.qpos[:, 3:7]
+    heading = frames.yaw(quat)
+    v_world = state.qvel[:, :3]
+    omega_b = state.qvel[:, 3:6]
+    gravity_b = frames.projected_gravity(quat)
+    # world z angular rate from the body rate: ω_world = R ω_b; its z row is -g_b · ω_b
+    wz = -(gravity_b * omega_b).sum(-1)
+    return {
+        "gravity_b": gravity_b,
+        "omega_b": omega_b,
+        "v_b": frames.rotate_inverse(quat, v_world),
+        "v_heading": frames.to_heading(v_world, heading),
+        "wz": wz,
+    }
+
+
+def _make_physics(backend: str, sim: SimModel, num_envs: int, decimation: int, nthread):
+    if backend == "cpu":
+        from runlab.sim.physics_cpu import CpuPhysics
+
+        return CpuPhysics(sim, num_envs, decimation, nthread)
+    if backend.startswith("warp"):
+        from runlab.sim.physics_warp import WarpPhysics
+
+        device = backend.partition(":")[2] or "cpu"
+        return WarpPhysics(sim, num_envs, decimation, nthread, device=device)
+    raise ValueError(f"unknown physics backend {backend!r} (cpu, warp, warp:cuda)")

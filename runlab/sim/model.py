@@ -1,0 +1,136 @@
+"""The G1 as the policy simulator uses it: ``g1_mjlab`` plus floor, PD actuators and sensors.
+
+Built through ``mujoco.MjSpec`` from the gains table in ``assets/sim/g1.toml`` so that the
+actuation lives in one place with the physics settings it was tuned with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from runlab.config import ConfigError
+from runlab.robot import G1, load_g1, resolve_model_path
+from runlab.sim.actuators import JointActuation, joint_actuation
+from runlab.sim.config import SimConfig
+
+FLOOR = "floor"
+_INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+}
+_SOLVERS = {"newton": mujoco.mjtSolver.mjSOL_NEWTON, "cg": mujoco.mjtSolver.mjSOL_CG}
+_CONES = {"pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL, "elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC}
+
+
+@dataclass(frozen=True)
+class SimModel:
+    """The compiled model and the index maps the environment needs."""
+
+    model: mujoco.MjModel
+    g1: G1
+    actuation: JointActuation
+    qpos_adr: np.ndarray  # (29,) qpos address of each joint, MJCF order
+    dof_adr: np.ndarray  # (29,) qvel address
+    foot_body_ids: np.ndarray  # (2,)
+    foot_contact_adr: np.ndarray  # (2,) sensordata address of [found, fx, fy, fz]
+    foot_vel_adr: np.ndarray  # (2,) sensordata address of the sole-site linear velocity (world)
+    floor_geom: int
+    foot_geoms: np.ndarray  # collision geoms of the feet (their friction is randomised)
+    nominal_mass: float
+
+
+def _choice(table: dict, key: str, value: str):
+    if value not in table:
+        raise ConfigError(f"sim physics {key} {value!r} is not one of {sorted(table)}")
+    return table[value]
+
+
+def build_spec(cfg: SimConfig) -> tuple[mujoco.MjSpec, JointActuation]:
+    sim = cfg.sim
+    g1 = load_g1()
+    spec = mujoco.MjSpec.from_file(str(resolve_model_path(sim["model"])))
+    phys = sim["physics"]
+    spec.option.timestep = float(phys["timestep"])
+    spec.option.integrator = _choice(_INTEGRATORS, "integrator", phys["integrator"])
+    spec.option.solver = _choice(_SOLVERS, "solver", phys["solver"])
+    spec.option.cone = _choice(_CONES, "cone", phys["cone"])
+    spec.option.iterations = int(phys["iterations"])
+    spec.option.ls_iterations = int(phys["ls_iterations"])
+    if sim.get("strip_visual_meshes", True):
+        for geom in list(spec.geoms):
+            if geom.type == mujoco.mjtGeom.mjGEOM_MESH:
+                spec.delete(geom)
+        for mesh in list(spec.meshes):
+            spec.delete(mesh)
+    spec.worldbody.add_geom(
+        name=FLOOR,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0, 0, 0.05],
+        friction=phys["floor_friction"],
+    )
+    act = joint_actuation(g1.joint_names, sim["actuation"])
+    joints = {j.name: j for j in spec.joints}
+    for i, name in enumerate(g1.joint_names):
+        joint = joints[name]
+        joint.armature = float(act.armature[i])
+        joint.frictionloss = float(sim["actuation"]["motor_friction"])
+        actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        actuator.set_to_position(kp=float(act.kp[i]), kv=float(act.kd[i]))
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.forcerange = [-float(act.effort[i]), float(act.effort[i])]
+    for side, body in zip(("left", "right"), sim["feet"]["bodies"], strict=True):
+        sensor = spec.add_sensor(
+            name=f"{side}_foot_contact",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_BODY,
+            objname=body,
+            reftype=mujoco.mjtObj.mjOBJ_GEOM,
+            refname=FLOOR,
+        )
+        sensor.intprm[0] = 3  # data: found (1) | force (2)
+        sensor.intprm[1] = 3  # reduce: net force over all contacts of the foot (world frame)
+        sensor.intprm[2] = 1  # one result
+    for side, site in zip(("left", "right"), sim["feet"]["sites"], strict=True):
+        spec.add_sensor(
+            name=f"{side}_foot_vel",
+            type=mujoco.mjtSensor.mjSENS_FRAMELINVEL,
+            objtype=mujoco.mjtObj.mjOBJ_SITE,
+            objname=site,
+        )
+    return spec, act
+
+
+def build_sim_model(cfg: SimConfig) -> SimModel:
+    spec, act = build_spec(cfg)
+    model = spec.compile()
+    g1 = load_g1()
+    jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in g1.joint_names]
+    feet = [
+        mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) for b in cfg.sim["feet"]["bodies"]
+    ]
+
+    def sensor_adr(name: str) -> int:
+        return int(model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)])
+
+    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+    foot_geoms = np.array(
+        [g for g in range(model.ngeom) if model.geom_bodyid[g] in feet and model.geom_contype[g]]
+    )
+    return SimModel(
+        model=model,
+        g1=g1,
+        actuation=act,
+        qpos_adr=np.array([model.jnt_qposadr[j] for j in jids]),
+        dof_adr=np.array([model.jnt_dofadr[j] for j in jids]),
+        foot_body_ids=np.array(feet),
+        foot_contact_adr=np.array([sensor_adr(f"{s}_foot_contact") for s in ("left", "right")]),
+        foot_vel_adr=np.array([sensor_adr(f"{s}_foot_vel") for s in ("left", "right")]),
+        floor_geom=floor,
+        foot_geoms=foot_geoms,
+        nominal_mass=float(model.body_mass.sum()),
+    )

@@ -1,0 +1,70 @@
+"""Actor and critic observations of the RuN paper (asymmetric actor–critic).
+
+Actor: base angular velocity, gravity in the base frame, command, joint positions (relative to
+the default pose), joint velocities, previous action. Critic: the same plus the base linear
+velocity (base frame) and the motion prior's feature [q_ref, q̇_ref] — privileged information the
+deployed policy never sees. Scales keep every group O(1) before rsl_rl's empirical normaliser.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+ACTOR_GROUPS = (
+    ("base_ang_vel", 3),
+    ("projected_gravity", 3),
+    ("command", 3),
+    ("joint_pos", 29),
+    ("joint_vel", 29),
+    ("last_action", 29),
+)
+CRITIC_EXTRA_GROUPS = (("base_lin_vel", 3), ("q_ref", 29), ("qd_ref", 29))
+ANG_VEL_SCALE = 0.25
+JOINT_VEL_SCALE = 0.05
+
+
+def layout(groups: tuple[tuple[str, int], ...]) -> dict[str, slice]:
+    """Slices of each named group in the concatenated observation vector."""
+    out, start = {}, 0
+    for name, size in groups:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
+@dataclass
+class ObservationInputs:
+    omega_b: torch.Tensor
+    gravity_b: torch.Tensor
+    command: torch.Tensor
+    q: torch.Tensor
+    qd: torch.Tensor
+    last_action: torch.Tensor
+    v_b: torch.Tensor
+    q_ref: torch.Tensor
+    qd_ref: torch.Tensor
+
+
+def actor_observation(x: ObservationInputs, q_default: torch.Tensor) -> torch.Tensor:
+    return torch.cat(
+        [
+            x.omega_b * ANG_VEL_SCALE,
+            x.gravity_b,
+            x.command,
+            x.q - q_default,
+            x.qd * JOINT_VEL_SCALE,
+            x.last_action,
+        ],
+        dim=-1,
+    )
+
+
+def critic_observation(
+    x: ObservationInputs, q_default: torch.Tensor, actor: torch.Tensor, asymmetric: bool
+) -> torch.Tensor:
+    """The critic's view; with ``asymmetric=False`` it sees exactly what the actor sees."""
+    if not asymmetric:
+        return actor
+    return torch.cat([actor, x.v_b, x.q_ref - q_default, x.qd_ref * JOINT_VEL_SCALE], dim=-1)

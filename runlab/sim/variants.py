@@ -1,0 +1,34 @@
+"""The RuN variants as switches: what the prior, the action and the critic are, and which reward
+terms count. Defined in ``assets/policy.toml`` under ``[variants.<name>]``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from runlab.config import ConfigError
+
+
+@dataclass(frozen=True)
+class Variant:
+    name: str
+    use_cmg: bool = True  # the policy is driven by the CMG (reference + imitation reward)
+    residual: bool = True  # q_target = q_ref + a (else q_default + a: direct tracking)
+    asymmetric: bool = True  # critic sees base velocity and the CMG feature
+    reward_weights: dict[str, float] = field(default_factory=dict)  # overrides by term name
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.residual and not self.use_cmg:
+            raise ConfigError(f"variant {self.name}: a residual needs the CMG (use_cmg = true)")
+
+
+def variant_from_config(name: str, variants: dict[str, Any]) -> Variant:
+    if name not in variants:
+        raise ConfigError(f"unknown policy variant {name!r}; known: {sorted(variants)}")
+    row = dict(variants[name])
+    known = {"use_cmg", "residual", "asymmetric", "reward_weights", "description"}
+    extra = set(row) - known
+    if extra:
+        raise ConfigError(f"variant {name}: unknown keys {sorted(extra)}")
+    return Variant(name=name, **row)

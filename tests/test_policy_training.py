@@ -1,0 +1,68 @@
+"""rsl_rl PPO on the G1 environment: exact resume, weights-only checkpoints, ONNX export, and the
+untrained/trained check plumbing, at a tiny scale."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from runlab.policy.checkpoint import load_checkpoint
+from runlab.policy.config import load_policy_config
+from runlab.policy.train import train_variant
+from runlab.sim.config import load_sim_config
+
+TINY = [
+    "env.num_envs=4",
+    "env.threads=1",
+    "runner.num_steps_per_env=4",
+    "train.save_interval=1",
+    "train.baseline_episodes=2",
+    "train.baseline_episode_s=0.2",
+    "actor.rnn_hidden_dim=16",
+    "critic.rnn_hidden_dim=16",
+    "actor.hidden_dims=[16]",
+    "critic.hidden_dims=[16]",
+    "algorithm.num_mini_batches=2",
+]
+
+
+def _train(tmp, name, iterations, gen, sim, resume=False):
+    pcfg = load_policy_config(overrides=[*TINY, f"train.iterations={iterations}"])
+    return train_variant(pcfg, load_sim_config(), gen, "run", tmp / name, resume=resume, sim=sim)
+
+
+def test_resume_takes_the_same_next_step(tmp_path, tiny_generator, sim_model):
+    torch.set_num_threads(1)
+    straight = _train(tmp_path, "straight", 3, tiny_generator, sim_model)
+    _train(tmp_path, "split", 2, tiny_generator, sim_model)
+    resumed = _train(tmp_path, "split", 3, tiny_generator, sim_model, resume=True)
+    a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
+    b = load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt")
+    assert a["iter"] == b["iter"] == 2
+    for key, value in a["actor_state_dict"].items():
+        torch.testing.assert_close(b["actor_state_dict"][key], value, rtol=0, atol=0, msg=key)
+    torch.testing.assert_close(b["env"]["physics"], a["env"]["physics"], rtol=0, atol=0)
+    hist = json.loads((tmp_path / "split" / "history.json").read_text())["history"]
+    assert [h["iteration"] for h in hist] == [0, 1, 2]
+    assert resumed["untrained"] == straight["untrained"]
+
+
+def test_checkpoints_load_weights_only_and_onnx_matches(tmp_path, tiny_generator, sim_model):
+    result = _train(tmp_path, "one", 1, tiny_generator, sim_model)
+    ckpt = tmp_path / "one" / "checkpoints" / "last.pt"
+    payload = torch.load(ckpt, weights_only=True)  # raises if anything but tensors/plain data
+    assert payload["format"] == "runlab.policy/1"
+    assert result["onnx"]["max_abs_diff"] < 1e-5
+    for key in ("mean_return", "survival", "mean_length_s"):
+        assert key in result["untrained"] and key in result["trained"]
+    rsl = sorted((tmp_path / "one" / "tensorboard").glob("model_*.pt"))
+    assert rsl and "actor_state_dict" in torch.load(rsl[-1], weights_only=True)
+
+
+def test_unknown_variant_is_a_clear_error():
+    from runlab.config import ConfigError
+
+    with pytest.raises(ConfigError, match="unknown policy variant 'nope'"):
+        load_policy_config(overrides=['run_variants=["nope"]'])
