@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -70,3 +72,26 @@ def test_load_rollouts_reports_a_bad_file(tmp_path):
         load_rollouts(tmp_path)
     with pytest.raises(FileNotFoundError):
         load_rollouts(tmp_path / "missing.mcap")
+
+
+def test_review_stage_records_the_eval_policy_ramp_and_turn_episodes(tmp_path, g1):
+    import json
+
+    from runlab.review.review_stage import _rollout_recordings
+    from runlab.stages import StageContext
+
+    ctx = StageContext(tmp_path / "data", {})
+    geometry = geometry_from_config(g1.mj_model, CONFIG)
+    assert _rollout_recordings(ctx, tmp_path / "out", g1, geometry, CONFIG)[0] == []
+    run = tmp_path / "eval"
+    for schedule in ("ramp", "turn", "speed_1.0"):
+        write_episode(run / "run" / "mcap" / "randomization_off" / f"{schedule}-0.mcap",
+                      _walk(g1, f"run_{schedule}_0"))  # fmt: skip
+    ctx.summaries.mkdir(parents=True)
+    ctx.summary_path("eval-policy").write_text(json.dumps({"run_dir": str(run)}))
+    done, note = _rollout_recordings(ctx, tmp_path / "out", g1, geometry, CONFIG)
+    assert note is None
+    names = sorted(Path(r["path"]).name for r in done)
+    assert names == ["randomization_off-ramp-0.rrd", "randomization_off-turn-0.rrd"]
+    for r in done:
+        verify_rrd(r["path"])

@@ -169,3 +169,18 @@ def test_falls_terminate_and_reset_only_those_envs(tiny_generator, sim_model):
     assert fell and env.finished and env.finished[0]["fell"]
     assert (env.episode_length_buf[dones] == 0).all()
     env.close()
+
+
+def test_warp_backend_drives_the_same_environment(tiny_generator, sim_model):
+    pytest.importorskip("mujoco_warp")
+    torch.set_num_threads(1)
+    runs = {}
+    for backend in ("cpu", "warp"):
+        env = G1Env(CFG, tiny_generator, Variant("run"), 2, seed=3, backend=backend, sim=sim_model)
+        g = torch.Generator().manual_seed(0)
+        for _ in range(8):
+            obs, reward, *_ = env.step(0.2 * torch.randn((2, 29), generator=g))
+        runs[backend] = (obs["critic"].clone(), reward.clone())
+        env.close()
+    torch.testing.assert_close(runs["warp"][0], runs["cpu"][0], atol=5e-3, rtol=1e-3)
+    torch.testing.assert_close(runs["warp"][1], runs["cpu"][1], atol=1e-3, rtol=1e-3)

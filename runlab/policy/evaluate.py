@@ -90,6 +90,7 @@ def evaluate_variant(
                 out / f"ramp_{key}.npz",
                 **{k: ep.arrays[k][names.index("ramp")] for k in ("command", "velocity")},
                 valid=ep.valid[names.index("ramp")],
+                planned=table[names.index("ramp")],
             )
     return results
 

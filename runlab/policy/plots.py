@@ -14,6 +14,10 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
+def _setting_label(setting: str) -> str:
+    return setting.replace("_", " ").replace("randomization", "randomisation")
+
+
 def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path) -> Path:
     """``ramps[variant][setting]`` holds command, velocity and valid of the ramp episode."""
     settings = sorted({s for r in ramps.values() for s in r})
@@ -25,13 +29,14 @@ def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path
                 continue
             d = r[setting]
             t = np.arange(len(d["command"])) / 50.0
-            if not drawn_cmd:
-                ax.plot(t, d["command"][:, 0], "k--", label="commanded vx")
+            if not drawn_cmd and "planned" in d:
+                tp = np.arange(len(d["planned"])) / 50.0
+                ax.plot(tp, d["planned"][:, 0], "k--", label="commanded vx")
                 drawn_cmd = True
             v = np.where(d["valid"], d["velocity"][:, 0], np.nan)
             ax.plot(t, v, label=f"{variant}")
         ax.set(
-            title=f"0 → 2.5 → 0 m/s ramp, {setting.replace('_', ' ')}",
+            title=f"0 → 2.5 → 0 m/s ramp, {_setting_label(setting)}",
             xlabel="time (s)",
             ylabel="forward speed (m/s)",
         )
