@@ -6,8 +6,11 @@ in the same run, per core; and PPO samples per second of the small training conf
                              [--ppo-iterations 5] [--json out.json]
 
 Without ``--checkpoint`` the CMG is a random-weight network of the configured size (the cost of a
-step does not depend on the weights). The ratio to watch is ``env / raw physics`` in control
-steps (one control step = ``decimation`` physics steps): the goal is ≥ 0.8.
+step does not depend on the weights). The raw number replays exactly the states the environment
+visited (robots standing, walking, falling and being reset cost different amounts of physics), so
+the ratio ``env / raw physics`` (in control steps; one control step = ``decimation`` physics
+steps) is the share of time the environment spends in physics: the goal is ≥ 0.8. Each side is
+the best of two passes.
 """
 
 from __future__ import annotations
@@ -54,33 +57,47 @@ def random_generator() -> Generator:
     return Generator(CMG(cfg.model).eval(), norm, standing, {"store_version": None})
 
 
-def raw_physics(env: G1Env, snapshot: np.ndarray, targets: np.ndarray, steps: int, threads: int):
-    """Plain ``mj_step`` on fresh MjData copies of the same per-env models and states."""
+def record_workload(env: G1Env, snapshot: dict, steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (integration state, joint targets) of every environment before each control step of
+    the env run from ``snapshot`` (the env is deterministic, so the timed run repeats it)."""
+    env.load_state_dict(snapshot)
+    zero = torch.zeros((env.num_envs, 29))
+    work = []
+    for _ in range(steps):
+        state = env.physics.get_state()
+        env.step(zero)
+        work.append((state, env.target.double().numpy().copy()))
+    return work
+
+
+def raw_physics(env: G1Env, work, threads: int) -> float:
+    """Plain ``mj_step`` (decimation steps per control step) from exactly the states the env
+    visited, with the same targets; only the stepping is timed."""
     models = env.physics.models
     datas = [mujoco.MjData(m) for m in models]
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    for m, d, s in zip(models, datas, snapshot, strict=True):
-        mujoco.mj_setState(m, d, s, spec)
-    for d, t in zip(datas, targets, strict=True):
-        d.ctrl[:] = t
     n = env.physics.decimation
     chunks = [list(range(i, len(datas), threads)) for i in range(threads)]
 
-    def work(ids):
+    def run(ids):
         for i in ids:
             mujoco.mj_step(models[i], datas[i], nstep=n)
 
     pool = ThreadPoolExecutor(threads) if threads > 1 else None
-    start = time.perf_counter()
-    for _ in range(steps):
+    elapsed = 0.0
+    for state, targets in work:
+        for i, (m, d) in enumerate(zip(models, datas, strict=True)):
+            mujoco.mj_setState(m, d, state[i], spec)
+            d.ctrl[:] = targets[i]
+        start = time.perf_counter()
         if pool:
-            list(pool.map(work, chunks))
+            list(pool.map(run, chunks))
         else:
-            work(range(len(datas)))
-    elapsed = time.perf_counter() - start
+            run(range(len(datas)))
+        elapsed += time.perf_counter() - start
     if pool:
         pool.shutdown()
-    return len(datas) * steps / elapsed
+    return len(datas) * len(work) / elapsed
 
 
 def env_steps(env: G1Env, snapshot_state: dict, steps: int) -> float:
@@ -115,11 +132,14 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=64)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(
+        "--torch-threads", type=int, default=1, help="torch threads while stepping (as in training)"
+    )
     ap.add_argument("--checkpoint", type=Path)
     ap.add_argument("--ppo-iterations", type=int, default=5)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
+    torch.set_num_threads(args.torch_threads)
     gen = load_generator(args.checkpoint) if args.checkpoint else random_generator()
     cfg = load_sim_config()
     sim = build_sim_model(cfg)
@@ -127,15 +147,14 @@ def main() -> None:
     for _ in range(20):  # leave the exact spawn state: some envs fall and reset, as in training
         env.step(torch.zeros((args.envs, 29)))
     snap = env.state_dict()
-    targets = env.target.double().numpy()
-    raw = raw_physics(env, snap["physics"].numpy(), targets, args.steps, args.threads)
-    ours = env_steps(env, snap, args.steps)
-    raw_again = raw_physics(env, snap["physics"].numpy(), targets, args.steps, args.threads)
+    work = record_workload(env, snap, args.steps)
+    ours = max(env_steps(env, snap, args.steps) for _ in range(2))
+    raw_best = max(raw_physics(env, work, args.threads) for _ in range(2))
     env.close()
-    raw_best = max(raw, raw_again)
     result = {
         "envs": args.envs,
         "threads": args.threads,
+        "torch_threads": torch.get_num_threads(),
         "control_steps": args.steps,
         "decimation": cfg.decimation,
         "raw_physics_control_steps_per_s": raw_best,

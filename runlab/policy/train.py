@@ -171,6 +171,7 @@ def train_variant(
                 progress.update(task, completed=it + 1)
 
         runner.iteration_callbacks.append(on_iteration)
+        _split_threads(runner, int(t["torch_threads"]), int(envc.get("collect_torch_threads", 1)))
         if total > done:
             with contextlib.redirect_stdout(log):
                 runner.learn(total - done)
@@ -204,6 +205,22 @@ def train_variant(
     finally:
         env.close()
         log.close()
+
+
+def _split_threads(runner, learn: int, collect: int) -> None:
+    """Few torch threads while the physics threads step (idle OpenMP workers spin and steal their
+    cores: measured 0.68 → 0.80 of raw physics throughput), all of them for the PPO update."""
+    update = runner.alg.update
+
+    def threaded_update():
+        torch.set_num_threads(learn)
+        try:
+            return update()
+        finally:
+            torch.set_num_threads(collect)
+
+    runner.alg.update = threaded_update
+    torch.set_num_threads(collect)
 
 
 def _write_json(path: Path, data: Any) -> None:
