@@ -65,6 +65,42 @@ class Stage:
         return sorted({str(p) for p in files} | {str(p) for p in self.inputs(ctx)})
 
 
+def find_stage_run(ctx: StageContext, stage: str, given: str | None) -> Path:
+    """A run folder of ``stage``: ``given`` (a folder, or a run name under the stage's runs),
+    else the ``run_dir`` of the stage's last summary; it must hold a ``run.json``."""
+    from runlab.paths import runs_dir
+
+    if given:
+        path = Path(given) if Path(given).is_dir() else runs_dir(ctx.data_root, stage) / given
+    else:
+        summary = ctx.summary_path(stage)
+        if not summary.is_file():
+            raise FileNotFoundError(
+                f"no {stage} summary at {summary}: run `python workflow.py {stage}` or pass --run"
+            )
+        path = Path(json.loads(summary.read_text())["run_dir"])
+    if not (path / "run.json").is_file():
+        raise FileNotFoundError(f"{path} is not a {stage} run (no run.json)")
+    return path
+
+
+def provenance() -> dict[str, Any]:
+    """What a run was made with, stored in every run.json."""
+    import platform
+
+    import torch
+
+    import runlab
+    from runlab.datasets.store import git_commit
+
+    return {
+        "runlab_version": runlab.__version__,
+        "git_commit": git_commit(),
+        "torch": torch.__version__,
+        "python": platform.python_version(),
+    }
+
+
 def write_summary(ctx: StageContext, stage: str, summary: dict[str, Any]) -> Path:
     """Write a stage summary atomically (a half-written summary must never look complete)."""
     path = ctx.summary_path(stage)

@@ -13,26 +13,12 @@ from rich.console import Group
 from rich.table import Table
 
 from runlab.paths import runs_dir
-from runlab.stages import StageContext
+from runlab.stages import StageContext, find_stage_run
 
 
 def find_run(ctx: StageContext) -> Path:
     """``--run`` (a folder or a run name), else the run of the last train-cmg summary."""
-    given = ctx.options.get("run")
-    base = runs_dir(ctx.data_root, "train-cmg")
-    if given:
-        path = Path(given) if Path(given).is_dir() else base / given
-    else:
-        summary = ctx.summary_path("train-cmg")
-        if not summary.is_file():
-            raise FileNotFoundError(
-                f"no train-cmg summary at {summary}: run "
-                "`python workflow.py train-cmg` or pass --run"
-            )
-        path = Path(json.loads(summary.read_text())["run_dir"])
-    if not (path / "run.json").is_file():
-        raise FileNotFoundError(f"{path} is not a train-cmg run (no run.json)")
-    return path
+    return find_stage_run(ctx, "train-cmg", ctx.options.get("run"))
 
 
 def checks(results: dict[str, Any]) -> list[dict[str, Any]]:

@@ -14,25 +14,11 @@ from rich.console import Group
 from rich.table import Table
 
 from runlab.paths import runs_dir
-from runlab.stages import StageContext
+from runlab.stages import StageContext, find_stage_run
 
 
 def find_policy_run(ctx: StageContext) -> Path:
-    given = ctx.options.get("run")
-    base = runs_dir(ctx.data_root, "train-policy")
-    if given:
-        path = Path(given) if Path(given).is_dir() else base / given
-    else:
-        summary = ctx.summary_path("train-policy")
-        if not summary.is_file():
-            raise FileNotFoundError(
-                f"no train-policy summary at {summary}: run `python workflow.py train-policy` "
-                "or pass --run"
-            )
-        path = Path(json.loads(summary.read_text())["run_dir"])
-    if not (path / "run.json").is_file():
-        raise FileNotFoundError(f"{path} is not a train-policy run (no run.json)")
-    return path
+    return find_stage_run(ctx, "train-policy", ctx.options.get("run"))
 
 
 def run(ctx: StageContext) -> dict[str, Any]:

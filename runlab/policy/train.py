@@ -110,20 +110,18 @@ def train_variant(
                 device=envc["device"],
             )
         state: dict[str, Any] = {"history": [], "untrained": None, "wall_s": 0.0}
+
+        def check(label: str) -> dict[str, Any]:
+            policy = runner.alg.get_policy()
+            return quick_check(
+                policy, sim_cfg, sim, gen, variant, pcfg, progress, f"{variant_name}: {label} check"
+            )
+
         if resume and ckpt.is_file():
             restore(runner, env, load_checkpoint(ckpt))
             state = json.loads(history_path.read_text())
         else:
-            state["untrained"] = quick_check(
-                runner.alg.get_policy(),
-                sim_cfg,
-                sim,
-                gen,
-                variant,
-                pcfg,
-                progress,
-                f"{variant_name}: untrained check",
-            )
+            state["untrained"] = check("untrained")
             runner.alg.train_mode()
         done = (
             0
@@ -175,16 +173,7 @@ def train_variant(
         if total > done:
             with contextlib.redirect_stdout(log):
                 runner.learn(total - done)
-        trained = quick_check(
-            runner.alg.get_policy(),
-            sim_cfg,
-            sim,
-            gen,
-            variant,
-            pcfg,
-            progress,
-            f"{variant_name}: trained check",
-        )
+        trained = check("trained")
         onnx = export_policy(runner, out)
         result = {
             "variant": variant_name,

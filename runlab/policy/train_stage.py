@@ -9,7 +9,6 @@ Outputs go to ``<data>/runs/train-policy/<run name>/<variant>/`` (default run na
 from __future__ import annotations
 
 import json
-import platform
 import time
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from runlab.paths import runs_dir
-from runlab.stages import StageContext
+from runlab.stages import StageContext, provenance
 
 
 def cmg_run_dir(ctx: StageContext) -> Path:
@@ -69,8 +68,6 @@ def progress_bar() -> Progress:
 def run(ctx: StageContext) -> dict[str, Any]:
     import torch
 
-    import runlab
-    from runlab.datasets.store import git_commit
     from runlab.models.checkpoint import load_generator
     from runlab.policy.train import train_variant
     from runlab.sim.model import build_sim_model
@@ -111,10 +108,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         "policy_config": pcfg.raw,
         "sim_config": sim_cfg.raw,
         "variants": results,
-        "runlab_version": runlab.__version__,
-        "git_commit": git_commit(),
-        "torch": torch.__version__,
-        "python": platform.python_version(),
+        **provenance(),
         "seconds": round(time.time() - started, 1),
     }
     out.mkdir(parents=True, exist_ok=True)
