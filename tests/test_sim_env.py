@@ -184,3 +184,22 @@ def test_warp_backend_drives_the_same_environment(tiny_generator, sim_model):
         env.close()
     torch.testing.assert_close(runs["warp"][0], runs["cpu"][0], atol=5e-3, rtol=1e-3)
     torch.testing.assert_close(runs["warp"][1], runs["cpu"][1], atol=1e-3, rtol=1e-3)
+
+
+@pytest.mark.parametrize("backend", ["cpu", "warp"])
+def test_environment_state_round_trip_continues_identically(tiny_generator, sim_model, backend):
+    if backend == "warp":
+        pytest.importorskip("mujoco_warp")
+    env = G1Env(load_sim_config(), tiny_generator, Variant("run"), 2, seed=5, backend=backend,
+                nthread=1, sim=sim_model)  # fmt: skip
+    g = torch.Generator().manual_seed(2)
+    actions = [0.3 * torch.randn((2, 29), generator=g) for _ in range(6)]
+    for a in actions[:3]:
+        env.step(a)
+    saved = env.state_dict()
+    first = [env.step(a)[0]["critic"].clone() for a in actions[3:]]
+    env.load_state_dict(saved)
+    again = [env.step(a)[0]["critic"].clone() for a in actions[3:]]
+    env.close()
+    for x, y in zip(first, again, strict=True):
+        torch.testing.assert_close(y, x, rtol=0, atol=0)

@@ -33,6 +33,7 @@ def table_schedule(table: np.ndarray):
     last = tab.shape[1] - 1
 
     def schedule(steps: torch.Tensor) -> torch.Tensor:
-        return tab[rows, steps.clamp(max=last)]
+        i = steps.clamp(max=last).cpu()
+        return tab[rows, i].to(steps.device)
 
     return schedule

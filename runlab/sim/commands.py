@@ -10,7 +10,14 @@ import torch
 
 
 class CommandSampler:
-    def __init__(self, cfg: dict, num_envs: int, control_dt: float, generator: torch.Generator):
+    def __init__(
+        self,
+        cfg: dict,
+        num_envs: int,
+        control_dt: float,
+        generator: torch.Generator,
+        device: torch.device | str = "cpu",
+    ):
         self.lo = torch.tensor([cfg["vx"][0], cfg["vy"][0], cfg["wz"][0]], dtype=torch.float32)
         self.hi = torch.tensor([cfg["vx"][1], cfg["vy"][1], cfg["wz"][1]], dtype=torch.float32)
         self.resample_steps = (
@@ -18,9 +25,10 @@ class CommandSampler:
             round(cfg["resample_s"][1] / control_dt),
         )
         self.standing_fraction = float(cfg.get("standing_fraction", 0.0))
-        self.gen = generator
-        self.command = torch.zeros((num_envs, 3))
-        self.countdown = torch.zeros(num_envs, dtype=torch.long)
+        self.gen = generator  # a CPU generator: the draws do not depend on the device
+        self.device = torch.device(device)
+        self.command = torch.zeros((num_envs, 3), device=self.device)
+        self.countdown = torch.zeros(num_envs, dtype=torch.long, device=self.device)
 
     def draw(self, env_ids: torch.Tensor) -> None:
         k = len(env_ids)
@@ -30,9 +38,10 @@ class CommandSampler:
         cmd = self.lo + u * (self.hi - self.lo)
         still = torch.rand(k, generator=self.gen) < self.standing_fraction
         cmd[still] = 0.0
-        self.command[env_ids] = cmd
+        self.command[env_ids] = cmd.to(self.device)
         a, b = self.resample_steps
-        self.countdown[env_ids] = torch.randint(a, b + 1, (k,), generator=self.gen)
+        steps = torch.randint(a, b + 1, (k,), generator=self.gen)
+        self.countdown[env_ids] = steps.to(self.device)
 
     def tick(self) -> torch.Tensor:
         """One control step; environments whose timer ran out get a new command."""

@@ -89,8 +89,9 @@ class G1Env(VecEnv):
         self.num_envs = num_envs
         self.num_actions = 29
         self.device = device
+        dev = self.dev = torch.device(device)
         self.max_episode_length = cfg.episode_steps
-        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long)
+        self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=dev)
         self.control_dt = cfg.control_dt
         self.gen = torch.Generator().manual_seed(seed)
         self.sim = sim or build_sim_model(cfg)
@@ -98,36 +99,43 @@ class G1Env(VecEnv):
         g1 = self.sim.g1
         if generator is None and variant.use_cmg:
             raise ValueError(f"variant {variant.name} needs a CMG checkpoint")
-        self.cmg = CMGRuntime(generator, num_envs, seed=seed) if generator is not None else None
+        self.cmg = (
+            CMGRuntime(generator, num_envs, device=dev, seed=seed)
+            if generator is not None
+            else None
+        )
         standing = (
             generator.standing.float()
             if generator is not None
             else torch.as_tensor(np.r_[g1.default_qpos("default")[7:], np.zeros(29)]).float()
         )
-        self.q_default = torch.as_tensor(g1.default_qpos("default")[7:], dtype=torch.float32)
-        self.lower = torch.as_tensor(g1.lower, dtype=torch.float32)
-        self.upper = torch.as_tensor(g1.upper, dtype=torch.float32)
-        self.action_scale = torch.as_tensor(self.sim.actuation.action_scale, dtype=torch.float32)
+        f32 = {"dtype": torch.float32, "device": dev}
+        self.q_default = torch.as_tensor(g1.default_qpos("default")[7:], **f32)
+        self.lower = torch.as_tensor(g1.lower, **f32)
+        self.upper = torch.as_tensor(g1.upper, **f32)
+        self.action_scale = torch.as_tensor(self.sim.actuation.action_scale, **f32)
         self.reward_spec = self._reward_spec()
         self.reward_dt = self.control_dt if cfg.rewards.get("dt_scale", False) else 1.0
         self.command_schedule = None
         self.totals = {"reward": 0.0, "steps": 0}  # running sums the trainer reads and clears
-        self.commands = CommandSampler(cfg.sim["commands"], num_envs, self.control_dt, self.gen)
+        self.commands = CommandSampler(
+            cfg.sim["commands"], num_envs, self.control_dt, self.gen, device=dev
+        )
         episode = cfg.sim["episode"]
         self.min_height = float(episode["min_base_height"])
         self.min_up = float(np.cos(np.deg2rad(episode["max_tilt_deg"])))
         self.start_qpos, self.start_qvel = self._standing_state(standing, episode)
-        self.start_motion = standing
+        self.start_motion = standing.to(dev)
         # buffers
         n = num_envs
-        self.action = torch.zeros((n, 29))
-        self.action_prev = torch.zeros((n, 29))
-        self.action_prev2 = torch.zeros((n, 29))
-        self.target = torch.zeros((n, 29))
-        self.qd_prev = torch.zeros((n, 29))
-        self.ref = torch.zeros((n, 58))
+        self.action = torch.zeros((n, 29), device=dev)
+        self.action_prev = torch.zeros((n, 29), device=dev)
+        self.action_prev2 = torch.zeros((n, 29), device=dev)
+        self.target = torch.zeros((n, 29), device=dev)
+        self.qd_prev = torch.zeros((n, 29), device=dev)
+        self.ref = torch.zeros((n, 58), device=dev)
         self.episode_sums: dict[str, torch.Tensor] = {}
-        self.episode_return = torch.zeros(n)
+        self.episode_return = torch.zeros(n, device=dev)
         self.finished: list[dict] = []  # per finished episode: return, length, fell
         self.params = {
             name: torch.zeros(n, dtype=torch.long if name == "delay_substeps" else torch.float32)
@@ -154,7 +162,10 @@ class G1Env(VecEnv):
             if name not in weights:
                 raise KeyError(f"variant {self.variant.name}: unknown reward term {name!r}")
             weights[name] = float(w)
-        return RewardSpec(**{**spec.__dict__, "weights": weights})
+        tensors = {
+            k: v.to(self.dev) for k, v in spec.__dict__.items() if isinstance(v, torch.Tensor)
+        }
+        return RewardSpec(**{**spec.__dict__, **tensors, "weights": weights})
 
     def _standing_state(self, motion: torch.Tensor, episode: dict) -> tuple[np.ndarray, np.ndarray]:
         """The reset state: the prior's standing frame, feet just touching the floor."""
@@ -184,7 +195,8 @@ class G1Env(VecEnv):
         if self.command_schedule is None:
             self.commands.tick()
         else:
-            self.commands.command = self.command_schedule(self.episode_length_buf).float()
+            cmd = self.command_schedule(self.episode_length_buf)
+            self.commands.command = cmd.to(self.dev, torch.float32)
 
     def reset_all(self) -> None:
         ids = torch.arange(self.num_envs)
@@ -192,7 +204,7 @@ class G1Env(VecEnv):
         if self.command_schedule is not None:
             self._next_commands()
         self._advance_reference(ids_reset=ids)
-        self._state = self.physics.read()
+        self._state = self.physics.read(self.dev)
         self._obs = self._observe(self._state)
 
     def _reset(self, ids: torch.Tensor) -> None:
@@ -207,16 +219,18 @@ class G1Env(VecEnv):
             self.gen,
             float(self.sim.model.geom_friction[self.sim.floor_geom, 0]),
         )
-        idx = ids.numpy()
+        idx = ids.cpu().numpy()
         self.physics.set_params(idx, params)
-        for name in self.params:
-            self.params[name][ids] = getattr(params, name).to(self.params[name].dtype)
+        for name in self.params:  # kept on the CPU with the generator that drew them
+            self.params[name][idx] = getattr(params, name).to(self.params[name].dtype)
         self.physics.set_state(
             idx, np.repeat(self.start_qpos[None], k, 0), np.repeat(self.start_qvel[None], k, 0)
         )
         if self.cmg is not None:
             self.cmg.reset(ids, self.start_motion.expand(k, 58))
-        q0 = torch.as_tensor(self.start_qpos[self.sim.qpos_adr], dtype=torch.float32)
+        q0 = torch.as_tensor(
+            self.start_qpos[self.sim.qpos_adr], dtype=torch.float32, device=self.dev
+        )
         self.target[ids] = q0
         self.action[ids] = 0.0
         self.action_prev[ids] = 0.0
@@ -231,18 +245,19 @@ class G1Env(VecEnv):
     def _advance_reference(self, ids_reset: torch.Tensor | None = None) -> None:
         """The CMG's next frame under the current command: the reference of the next action."""
         if self.cmg is None:
-            self.ref[:] = torch.cat([self.q_default, torch.zeros(29)]).expand(self.num_envs, 58)
+            rest = torch.cat([self.q_default, torch.zeros_like(self.q_default)])
+            self.ref[:] = rest.expand(self.num_envs, 58)
             return
         self.ref = self.cmg.step(self.commands.command).clone()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        a = actions.detach().to("cpu", torch.float32).clamp(-ACTION_CLIP, ACTION_CLIP)
+        a = actions.detach().to(self.dev, torch.float32).clamp(-ACTION_CLIP, ACTION_CLIP)
         q_ref, qd_ref = self.ref[:, :29], self.ref[:, 29:]
         base = q_ref if self.variant.residual else self.q_default.expand_as(a)
         target = torch.clamp(base + self.action_scale * a, self.lower, self.upper)
-        self.physics.step(target.double().numpy(), self.target.double().numpy())
+        self.physics.step(target, self.target)
         self.target = target
-        state = self.physics.read()
+        state = self.physics.read(self.dev)
         self.action_prev2, self.action_prev, self.action = self.action_prev, self.action, a
         self.episode_length_buf += 1
 
@@ -301,7 +316,7 @@ class G1Env(VecEnv):
         self._next_commands()
         self._advance_reference()
         if len(done_ids):
-            state = self.physics.read()
+            state = self.physics.read(self.dev)
         self._state = state
         self._obs = self._observe(state)
         return self._obs, reward, dones, extras
@@ -310,7 +325,7 @@ class G1Env(VecEnv):
     def _bookkeeping(self, terms, reward, dones, terminated) -> dict:
         for name, value in terms.items():
             if name not in self.episode_sums:
-                self.episode_sums[name] = torch.zeros(self.num_envs)
+                self.episode_sums[name] = torch.zeros(self.num_envs, device=self.dev)
             self.episode_sums[name] += self.reward_spec.weights[name] * value * self.reward_dt
         self.episode_return += reward
         self.totals["reward"] += float(reward.sum())
@@ -388,22 +403,23 @@ class G1Env(VecEnv):
         return out
 
     def load_state_dict(self, state: dict) -> None:
+        dev = self.dev
         for name in self._BUFFERS:
-            setattr(self, name, state[name].clone())
-        self.episode_sums = {k: v.clone() for k, v in state["episode_sums"].items()}
+            setattr(self, name, state[name].to(dev).clone())
+        self.episode_sums = {k: v.to(dev).clone() for k, v in state["episode_sums"].items()}
         self.params = {k: v.clone() for k, v in state["params"].items()}
         ids = np.arange(self.num_envs)
         self.physics.set_params(ids, PhysicsParams(**self.params))
-        self.physics.restore_state(state["physics"].numpy())
-        self.commands.command = state["command"].clone()
-        self.commands.countdown = state["countdown"].clone()
+        self.physics.restore_state(state["physics"].cpu().numpy())
+        self.commands.command = state["command"].to(dev).clone()
+        self.commands.countdown = state["countdown"].to(dev).clone()
         self.gen.set_state(state["rng"])
         if self.cmg is not None:
-            self.cmg.motion = state["cmg_motion"].clone()
-            self.cmg._z = state["cmg_z"].clone()
+            self.cmg.motion = state["cmg_motion"].to(dev).clone()
+            self.cmg._z = state["cmg_z"].to(dev).clone()
             self.cmg.generator.set_state(state["cmg_rng"])
         self._obs = TensorDict(
-            {"actor": state["obs_actor"].clone(), "critic": state["obs_critic"].clone()},
+            {"actor": state["obs_actor"].to(dev), "critic": state["obs_critic"].to(dev)},
             batch_size=[self.num_envs],
         ).to(self.device)
 

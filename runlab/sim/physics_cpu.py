@@ -20,6 +20,12 @@ from runlab.sim.model import SimModel
 from runlab.sim.state import PhysicsParams, PhysicsState
 
 
+def _numpy(x) -> np.ndarray:
+    if isinstance(x, torch.Tensor):
+        return x.detach().to("cpu", torch.float64).numpy()
+    return np.asarray(x, dtype=np.float64)
+
+
 class CpuPhysics:
     def __init__(self, sim: SimModel, num_envs: int, decimation: int, nthread: int | None = None):
         self.sim = sim
@@ -89,9 +95,10 @@ class CpuPhysics:
         for i, (m, d) in enumerate(zip(self.models, self.datas, strict=True)):
             mujoco.mj_setState(m, d, np.asarray(state[i], dtype=np.float64), spec)
 
-    def step(self, targets: np.ndarray, previous: np.ndarray) -> None:
+    def step(self, targets, previous) -> None:
         """Advance every environment one control step: the first ``delay`` physics steps still
         see ``previous`` targets (control latency), the rest see ``targets``."""
+        targets, previous = _numpy(targets), _numpy(previous)
         if self._pool is None:
             self._step_chunk(range(self.num_envs), targets, previous)
         else:

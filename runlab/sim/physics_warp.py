@@ -104,7 +104,7 @@ class WarpPhysics:
         d, tdev = self.data, self._torch_device
         self._t = {
             name: wp.to_torch(getattr(d, name))
-            for name in ("qpos", "qvel", "ctrl", "actuator_force", "sensordata")
+            for name in ("qpos", "qvel", "ctrl", "actuator_force", "sensordata", "qacc_warmstart")
         }
         self._t["sched"] = wp.to_torch(self._sched)
         c = torch.as_tensor(sim.foot_contact_adr, device=tdev)
@@ -172,6 +172,23 @@ class WarpPhysics:
         keep = ~reset
         t["actuator_force"][keep] = kept_force[keep]
         t["sensordata"][keep] = kept_sens[keep]
+        self._torch_done()
+
+    _STATE = ("qpos", "qvel", "ctrl", "qacc_warmstart")
+
+    def get_state(self) -> np.ndarray:
+        """Each world's qpos, qvel, ctrl and solver warm start (N, size), for exact resume."""
+        self._warp_done()
+        return torch.cat([self._t[k] for k in self._STATE], -1).double().cpu().numpy()
+
+    def restore_state(self, state: np.ndarray) -> None:
+        self._torch_done()
+        x = torch.as_tensor(state).to(self._torch_device)
+        start = 0
+        for k in self._STATE:
+            width = self._t[k].shape[-1]
+            self._t[k].copy_(x[:, start : start + width].to(self._t[k].dtype))
+            start += width
         self._torch_done()
 
     def step(self, targets: np.ndarray, previous: np.ndarray) -> None:
