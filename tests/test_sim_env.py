@@ -203,3 +203,23 @@ def test_environment_state_round_trip_continues_identically(tiny_generator, sim_
     env.close()
     for x, y in zip(first, again, strict=True):
         torch.testing.assert_close(y, x, rtol=0, atol=0)
+
+
+def test_robot_touches_the_floor_and_self_collision_follows_the_switch(sim_model):
+    from runlab.sim.model import build_sim_model
+
+    m = sim_model.model
+    floor = sim_model.floor_geom
+    robot = [
+        g for g in range(m.ngeom) if g != floor and (m.geom_contype[g] or m.geom_conaffinity[g])
+    ]
+
+    def collide(a, b):
+        return bool(
+            m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]
+        )
+
+    assert robot and all(collide(g, floor) for g in robot)
+    assert not any(collide(a, b) for a in robot for b in robot)
+    with_self = build_sim_model(load_sim_config(["sim.physics.self_collision=true"])).model
+    assert with_self.geom_contype[robot].any()

@@ -67,6 +67,10 @@ def build_spec(cfg: SimConfig) -> tuple[mujoco.MjSpec, JointActuation]:
                 spec.delete(geom)
         for mesh in list(spec.meshes):
             spec.delete(mesh)
+    if not phys.get("self_collision", True):
+        for geom in spec.geoms:
+            if geom.contype or geom.conaffinity:  # collides with the floor, never with itself
+                geom.contype, geom.conaffinity = 0, 1
     spec.worldbody.add_geom(
         name=FLOOR,
         type=mujoco.mjtGeom.mjGEOM_PLANE,
@@ -119,7 +123,12 @@ def build_sim_model(cfg: SimConfig) -> SimModel:
 
     floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
     foot_geoms = np.array(
-        [g for g in range(model.ngeom) if model.geom_bodyid[g] in feet and model.geom_contype[g]]
+        [
+            g
+            for g in range(model.ngeom)
+            if model.geom_bodyid[g] in feet and (model.geom_contype[g] or model.geom_conaffinity[g])
+        ],
+        dtype=np.int64,
     )
     return SimModel(
         model=model,
