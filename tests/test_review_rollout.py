@@ -84,9 +84,9 @@ def test_review_stage_records_the_eval_policy_ramp_and_turn_episodes(tmp_path, g
     geometry = geometry_from_config(g1.mj_model, CONFIG)
     assert _rollout_recordings(ctx, tmp_path / "out", g1, geometry, CONFIG)[0] == []
     run = tmp_path / "eval"
-    for schedule in ("ramp", "turn", "speed_1.0"):
-        write_episode(run / "run" / "mcap" / "randomization_off" / f"{schedule}-0.mcap",
-                      _walk(g1, f"run_{schedule}_0"))  # fmt: skip
+    for name in ("ramp-0", "turn-0", "speed_1.0-0", "ramp-1"):  # config: ramp + turn, 1 each
+        path = run / "run" / "mcap" / "randomization_off" / f"{name}.mcap"
+        write_episode(path, _walk(g1, f"run_{name}"))
     ctx.summaries.mkdir(parents=True)
     ctx.summary_path("eval-policy").write_text(json.dumps({"run_dir": str(run)}))
     done, note = _rollout_recordings(ctx, tmp_path / "out", g1, geometry, CONFIG)

@@ -99,8 +99,14 @@ def _rollout_recordings(ctx: StageContext, out: Path, g1, geometry, config):
     folder = policy_eval_dir(ctx)
     if folder is None or not folder.is_dir():
         return [], "policy rollouts: no eval-policy run yet (python workflow.py eval-policy)"
-    wanted = set(config.section("rollouts")["schedules"])
-    files = sorted(p for p in folder.glob("*/mcap/*/*.mcap") if p.stem.rsplit("-", 1)[0] in wanted)
+    section = config.section("rollouts")
+    wanted, episodes = set(section["schedules"]), int(section["episodes"])
+
+    def picked(path: Path) -> bool:
+        schedule, _, index = path.stem.rpartition("-")
+        return schedule in wanted and index.isdigit() and int(index) < episodes
+
+    files = sorted(p for p in folder.glob("*/mcap/*/*.mcap") if picked(p))
     if not files:
         return [], f"policy rollouts: no MCAP episodes of {sorted(wanted)} under {folder}"
     done = []
