@@ -49,17 +49,21 @@ def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path
 
 
 def reward_curves(histories: dict[str, Path], path: Path) -> Path:
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    """Training efficiency (METRICS.md): mean return of the episodes that ended in each iteration
+    against environment steps and wall-clock, and their mean length (time to fall or time-out)."""
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4))
     for variant, hpath in histories.items():
-        rows = json.loads(Path(hpath).read_text())["history"]
+        history = json.loads(Path(hpath).read_text())["history"]
+        rows = [r for r in history if r.get("mean_episode_return") is not None]
         steps = [r["env_steps"] for r in rows]
-        wall = [r["wall_s"] for r in rows]
-        rew = [r["mean_reward_per_step"] for r in rows]
-        a.plot(steps, rew, label=variant)
-        b.plot(wall, rew, label=variant)
-    a.set(xlabel="environment steps", ylabel="mean reward per step", title="training efficiency")
-    b.set(xlabel="wall-clock (s)", ylabel="mean reward per step", title="against wall-clock")
-    for ax in (a, b):
+        ret = [r["mean_episode_return"] for r in rows]
+        a.plot(steps, ret, label=variant)
+        b.plot([r["wall_s"] for r in rows], ret, label=variant)
+        c.plot(steps, [r["mean_episode_length_s"] for r in rows], label=variant)
+    a.set(xlabel="environment steps", ylabel="mean episode return", title="training efficiency")
+    b.set(xlabel="wall-clock (s)", ylabel="mean episode return", title="against wall-clock")
+    c.set(xlabel="environment steps", ylabel="mean episode length (s)", title="time to fall")
+    for ax in (a, b, c):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

@@ -151,6 +151,9 @@ def train_variant(
                     "wall_s": round(wall, 2),
                     "mean_reward_per_step": totals["reward"] / max(1, totals["steps"]),
                     "episodes_finished": len(finished),
+                    "mean_episode_return": (
+                        float(np.mean([e["return"] for e in finished])) if finished else None
+                    ),
                     "mean_episode_length_s": (
                         float(np.mean([e["length"] for e in finished])) * env.control_dt
                         if finished
