@@ -281,3 +281,26 @@ def test_to_policy_rollout(joint_names):
     assert sorted(roll.rewards) == ["alive", "energy", "total", "tracking"]
     np.testing.assert_array_equal(roll.rewards["total"], episode.reward)
     assert roll.meta == {**META, "fell": True, "steps": 60}
+
+
+def test_rerun_reads_the_mcap_file_with_its_own_importer(tmp_path, joint_names):
+    """Openable in Rerun as it is: ``rerun mcap check`` and ``rerun mcap convert`` take it, and
+    the converted recording passes ``rerun rrd verify``."""
+    import subprocess
+
+    from runlab.review.verify import rerun_cli, verify_rrd
+
+    path = tmp_path / "episode.mcap"
+    write_episode(path, synthetic_episode(joint_names))
+    check = subprocess.run(
+        [str(rerun_cli()), "mcap", "check", str(path)], capture_output=True, text=True, timeout=120
+    )
+    assert check.returncode == 0, check.stderr
+    for topic in ("/tf", "/joint_states", "/runlab/step", "/runlab/episode"):
+        assert re.search(rf"ok\s+\d+\s+\d+\s+{re.escape(topic)}\s", check.stdout), topic
+    rrd = tmp_path / "episode.rrd"
+    subprocess.run(
+        [str(rerun_cli()), "mcap", "convert", str(path), "-o", str(rrd)],
+        capture_output=True, text=True, timeout=120, check=True,
+    )  # fmt: skip
+    verify_rrd(rrd)
