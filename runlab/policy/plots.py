@@ -14,6 +14,16 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 
+def _save(fig, axes, path: Path, grid_axis: str = "both") -> Path:
+    for ax in axes:
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3, axis=grid_axis)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _setting_label(setting: str) -> str:
     return setting.replace("_", " ").replace("randomization", "randomisation")
 
@@ -40,12 +50,7 @@ def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path
             xlabel="time (s)",
             ylabel="forward speed (m/s)",
         )
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, axes[0], path)
 
 
 def reward_curves(histories: dict[str, Path], path: Path) -> Path:
@@ -63,13 +68,7 @@ def reward_curves(histories: dict[str, Path], path: Path) -> Path:
     a.set(xlabel="environment steps", ylabel="mean episode return", title="training efficiency")
     b.set(xlabel="wall-clock (s)", ylabel="mean episode return", title="against wall-clock")
     c.set(xlabel="environment steps", ylabel="mean episode length (s)", title="time to fall")
-    for ax in (a, b, c):
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, (a, b, c), path)
 
 
 def velocity_error_bins(results: dict[str, Any], path: Path) -> Path:
@@ -92,9 +91,4 @@ def velocity_error_bins(results: dict[str, Any], path: Path) -> Path:
         ylabel="E_vel (m/s)",
         title="velocity error per speed bin (randomisation off)",
     )
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, (ax,), path, grid_axis="y")
