@@ -91,6 +91,11 @@ def test_review_stage_records_the_eval_policy_ramp_and_turn_episodes(tmp_path, g
     ctx.summary_path("eval-policy").write_text(json.dumps({"run_dir": str(run)}))
     done, note = _rollout_recordings(ctx, tmp_path / "out", g1, geometry, CONFIG)
     assert note is None
+    broken = run / "run" / "mcap" / "randomization_on" / "ramp-0.mcap"
+    broken.parent.mkdir(parents=True)
+    broken.write_bytes(b"not an mcap file")
+    again, note = _rollout_recordings(ctx, tmp_path / "out2", g1, geometry, CONFIG)
+    assert len(again) == 2 and str(broken) in note  # named, skipped, the others still recorded
     names = sorted(Path(r["path"]).name for r in done)
     assert names == ["randomization_off-ramp-0.rrd", "randomization_off-turn-0.rrd"]
     for r in done:

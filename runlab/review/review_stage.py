@@ -109,8 +109,15 @@ def _rollout_recordings(ctx: StageContext, out: Path, g1, geometry, config):
     files = sorted(p for p in folder.glob("*/mcap/*/*.mcap") if picked(p))
     if not files:
         return [], f"policy rollouts: no MCAP episodes of {sorted(wanted)} under {folder}"
-    done = []
-    for path, rollout in zip(files, load_rollouts(files), strict=True):
+    from runlab.sim.mcap_log import EpisodeFileError
+
+    done, bad = [], []
+    for path in files:
+        try:
+            (rollout,) = load_rollouts(path)
+        except EpisodeFileError as exc:  # one unreadable episode must not stop the others
+            bad.append(str(exc))
+            continue
         variant, setting = path.parts[-4], path.parts[-2]
         target = out / "rollouts" / variant / f"{setting}-{path.stem}.rrd"
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -118,7 +125,7 @@ def _rollout_recordings(ctx: StageContext, out: Path, g1, geometry, config):
             record_rollout(target, rollout, geometry, g1, config)
             | {"view": "rollout", "mcap": str(path)}
         )
-    return done, None
+    return done, ("policy rollouts skipped: " + "; ".join(bad)) if bad else None
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
