@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 
+import numpy as np
 import torch
 
 from runlab.models.cmg import CMG
@@ -12,6 +13,7 @@ from runlab.models.data import make_windows, split_clips
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 from runlab.models.synthetic import synthetic_clips
 from runlab.models.train_cmg import Trainer, rollout_loss, window_sampler
+from runlab.robot import load_g1
 
 TINY = [
     "model.hidden=16",
@@ -110,7 +112,8 @@ def test_weighted_sampler_flattens_speeds():
 
 def _trainer(tmp_path, name):
     cfg = load_cmg_config("cmg.toml", TINY)
-    split = split_clips(synthetic_clips(12, duration=4.0), seed=0)
+    names = load_g1().joint_names  # the trainer bounds the generator to the G1's joint range
+    split = split_clips(synthetic_clips(12, duration=4.0, joint_names=names), seed=0)
     return Trainer("cmg", cfg, split, 0, tmp_path / name, progress=False)
 
 
@@ -141,3 +144,18 @@ def test_generator_checkpoint_loads_weights_only(tmp_path):
     gen = load_generator(trainer.generator_path)
     assert gen.kind == "cmg" and gen.standing.shape == (58,)
     assert gen.meta["epoch"] >= 1
+
+
+def test_trainer_sets_the_g1_joint_range_on_the_model(tmp_path):
+    from runlab.models.checkpoint import load_generator
+    from runlab.models.joint_range import UNBOUNDED
+
+    trainer = _trainer(tmp_path, "range")
+    assert trainer.cfg.model.joint_range  # the default config bounds the generator
+    trainer.fit()
+    gen = load_generator(trainer.generator_path)
+    n, b = gen.normalizer, gen.model.bound
+    g1 = load_g1()
+    np.testing.assert_allclose(b.low[:29] * n.std[:29] + n.mean[:29], g1.lower, atol=1e-4)
+    np.testing.assert_allclose(b.high[:29] * n.std[:29] + n.mean[:29], g1.upper, atol=1e-4)
+    assert bool((b.low[29:] == -UNBOUNDED).all() and (b.high[29:] == UNBOUNDED).all())

@@ -15,6 +15,7 @@ from torch.nn import functional as F
 
 from runlab.models.config import BaselineConfig
 from runlab.models.data import COMMAND_DIM, MOTION_DIM
+from runlab.models.joint_range import JointRangeBound
 
 
 class ConditionalVAE(nn.Module):
@@ -39,6 +40,7 @@ class ConditionalVAE(nn.Module):
         self.dec = nn.ModuleList(
             [nn.Linear(z + cond, h), nn.Linear(z + h, h), nn.Linear(z + h, motion_dim)]
         )
+        self.bound = JointRangeBound(motion_dim) if cfg.joint_range else None
 
     def decode(self, z: torch.Tensor, m: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         h = torch.cat([z, m, c], dim=-1)
@@ -48,7 +50,8 @@ class ConditionalVAE(nn.Module):
             h = layer(h)
             if i < len(self.dec) - 1:
                 h = F.elu(h)
-        return m + h if self.cfg.residual else h
+        out = m + h if self.cfg.residual else h
+        return self.bound(out) if self.bound is not None else out
 
     def encode(self, m: torch.Tensor, c: torch.Tensor, target: torch.Tensor):
         mu, logvar = self.encoder(torch.cat([m, c, target], dim=-1)).chunk(2, dim=-1)

@@ -14,6 +14,7 @@ from torch.nn import functional as F
 
 from runlab.models.config import CMGModelConfig
 from runlab.models.data import COMMAND_DIM, MOTION_DIM
+from runlab.models.joint_range import JointRangeBound
 from runlab.models.moe import MoELinear
 
 
@@ -53,6 +54,7 @@ class CMG(nn.Module):
             MoELinear(cfg.experts, n_in + (extra if i else 0), n_out)
             for i, (n_in, n_out) in enumerate(zip(sizes, outs, strict=True))
         )
+        self.bound = JointRangeBound(motion_dim) if cfg.joint_range else None
 
     def gating(self, m: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
         return self.gate(torch.cat([m, c], dim=-1))
@@ -67,7 +69,8 @@ class CMG(nn.Module):
             h = layer(h, g)
             if i < len(self.layers) - 1:
                 h = F.elu(h)
-        return m + h if self.cfg.residual else h
+        out = m + h if self.cfg.residual else h
+        return self.bound(out) if self.bound is not None else out
 
     def step_train(
         self,

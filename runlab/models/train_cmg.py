@@ -24,6 +24,7 @@ from torch import nn
 from runlab.models.checkpoint import Generator, build_model
 from runlab.models.config import CMGConfig, TrainConfig, section_dict
 from runlab.models.data import Split, Windows, make_windows
+from runlab.models.joint_range import z_bounds
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 
@@ -171,6 +172,8 @@ class Trainer:
         torch.manual_seed(seed)
         sizes = section_dict(cfg.model if kind == "cmg" else cfg.baseline)
         self.model = build_model(kind, sizes)
+        if getattr(self.model, "bound", None) is not None:
+            self.model.bound.set_range(*self._joint_range_z())
         self.optimizer = torch.optim.AdamW(
             self.model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay
         )
@@ -181,6 +184,20 @@ class Trainer:
         self.epoch = 0  # next epoch to run
         self.history: list[dict[str, Any]] = []
         self.best = (float("inf"), -1)
+
+    def _joint_range_z(self) -> tuple[torch.Tensor, torch.Tensor]:
+        from runlab.robot import load_g1
+
+        g1 = load_g1()
+        if tuple(self.joint_names) != tuple(g1.joint_names):
+            raise ValueError(
+                f"model.joint_range needs the G1's joint order; the data has {self.joint_names[:3]}"
+                "... (set model.joint_range = false for data of another robot)"
+            )
+        n = self.normalizer
+        lower = torch.as_tensor(g1.lower, dtype=torch.float32)
+        upper = torch.as_tensor(g1.upper, dtype=torch.float32)
+        return z_bounds(lower, upper, n.mean.float(), n.std.float())
 
     def _scaled(self, w: Windows) -> tuple[torch.Tensor, torch.Tensor]:
         m = self.normalizer.motion(torch.from_numpy(w.motion))
