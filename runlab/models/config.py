@@ -20,6 +20,7 @@ T = TypeVar("T")
 @dataclass(frozen=True)
 class DataConfig:
     command_lowpass_s: float = 0.3  # zero-phase Gaussian sigma on stored commands (0: as stored)
+    command_lead_s: float = 0.0  # label at t = smoothed label at t + lead: intent, not measurement
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     split_seed: int = 0
@@ -43,6 +44,7 @@ class CMGModelConfig:
     layers: int = 3
     residual: bool = False  # True: predict m_{t+1} - m_t in z units
     condition_every_layer: bool = True  # MVAE-style: the command enters every expert layer
+    joint_range: bool = False  # bound generated joint positions to the robot's range
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,7 @@ class BaselineConfig:
     latent: int = 16
     beta: float = 0.2  # KL weight
     residual: bool = False
+    joint_range: bool = False  # as CMGModelConfig.joint_range
 
 
 @dataclass(frozen=True)

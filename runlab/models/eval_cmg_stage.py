@@ -92,6 +92,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         version,
         accepted_only=cfg.data.accepted_only,
         command_lowpass_s=cfg.data.command_lowpass_s,
+        command_lead_s=cfg.data.command_lead_s,
     )
     g1 = load_g1()
     ref = build_reference(split, cfg, g1)

@@ -25,12 +25,29 @@ def smooth_commands(command: np.ndarray, fps: float, sigma_s: float) -> np.ndarr
     return gaussian_filter1d(command, sigma_s * fps, axis=0, mode="nearest")
 
 
+def lead_commands(command: np.ndarray, fps: float, lead_s: float) -> np.ndarray:
+    """Command at frame t = the (smoothed) label at t + lead: the command becomes an intention.
+
+    Labels measured from the motion lag behind what the mover wanted: at the last standing frame
+    before a start the measured velocity is still zero. With a lead, the data shows "standing +
+    a forward command -> start walking", which is what a generator held at a constant command from
+    standing must do. The last ``lead`` frames repeat the final label.
+    """
+    k = round(lead_s * fps)
+    if k <= 0:
+        return command
+    return np.concatenate([command[k:], np.repeat(command[-1:], min(k, len(command)), axis=0)])[
+        : len(command)
+    ]
+
+
 def load_store_split(
     root: str | Path,
     version: int | str | None = None,
     *,
     accepted_only: bool = True,
     command_lowpass_s: float = 0.0,
+    command_lead_s: float = 0.0,
     joint_names: tuple[str, ...] | None = None,
 ) -> Split:
     """Clips of one store version (latest when None) split as the store splits them."""
@@ -54,7 +71,11 @@ def load_store_split(
             cid,
             col["joint_pos"].astype(np.float64),
             col["joint_vel"].astype(np.float64),
-            smooth_commands(col["command"].astype(np.float64), STORE_FPS, command_lowpass_s),
+            lead_commands(
+                smooth_commands(col["command"].astype(np.float64), STORE_FPS, command_lowpass_s),
+                STORE_FPS,
+                command_lead_s,
+            ),
             col["contact"].astype(np.float64),
             origins[i] or "",
         )

@@ -59,6 +59,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         opts.get("store_version"),
         accepted_only=cfg.data.accepted_only,
         command_lowpass_s=cfg.data.command_lowpass_s,
+        command_lead_s=cfg.data.command_lead_s,
     )
     version = split.train.source["store_version"]
     name = opts.get("run_name") or f"v{version}-{cfg.hash[:8]}"
