@@ -108,3 +108,26 @@ def test_stance_model_learns_contacts_from_foot_kinematics():
     contact = (np.sin(phase) <= 0.05).astype(float)
     model = StanceModel.fit([track], [contact], fps)
     assert (model.predict(track, fps) == (contact > 0.5)).mean() > 0.95
+
+
+def test_speed_reference_uses_steady_windows_so_standing_still_is_not_judged_frozen():
+    from runlab.models.config import EvalConfig
+    from runlab.models.data import Clip, ClipArrays
+    from runlab.models.stability import frozen, speed_reference
+    from runlab.robot import load_g1
+
+    fps, t = 50.0, np.arange(400) / 50.0
+    walking = t >= 1.5  # 1.5 s of standing, then 6.5 s of walking at 1 m/s
+    q = np.zeros((400, 29))
+    q[:, :12] = 0.3 * np.sin(2 * np.pi * 1.8 * t)[:, None] * walking[:, None]
+    cmd = np.c_[walking.astype(float), np.zeros(400), np.zeros(400)]
+    clip = Clip("c", q, np.gradient(q, 1 / fps, axis=0), cmd)
+    ref = speed_reference(ClipArrays((clip,), fps, load_g1().joint_names), window=100)
+    assert np.isnan(ref.std[0]) or ref.std[0] < 0.02  # no steady standing window moves the legs
+    assert ref.at(1.0) > 0.15  # the walking bin sees the 0.3 rad swing
+    cfg = EvalConfig()
+    still = np.zeros((1, 600, 58))
+    frz, judged = frozen(still, np.zeros((1, 3)), ref, fps, cfg)
+    assert not judged[0]  # standing still at a zero command is not a freeze
+    frz, judged = frozen(still, np.array([[1.0, 0.0, 0.0]]), ref, fps, cfg)
+    assert judged[0] and frz[0]  # standing still at 1 m/s is

@@ -26,6 +26,7 @@ from runlab.models.metrics import (
 )
 from runlab.models.rollout import rollout
 from runlab.models.stability import (
+    BOUND_TOL,
     SpeedReference,
     divergence_causes,
     drift,
@@ -209,10 +210,14 @@ def stability_metrics(
     div = causes["non_finite"] | causes["z_score"] | causes["joint_limit"]
     frz, judged = frozen(traj, b_cmd, ref.speed, cfg.fps, ec)
     start_kind = np.repeat(np.asarray(kinds), len(commands))
+    q_test = test_frames[:, : len(g1.lower)]
     out: dict[str, Any] = {
         "rollouts": len(traj),
         "seconds": ec.stability_s,
         "commands": len(commands),
+        "data_at_joint_bound": float(
+            ((q_test <= g1.lower + BOUND_TOL) | (q_test >= g1.upper - BOUND_TOL)).any(1).mean()
+        ),
     }
     for kind in ("standing", "test"):
         sel = start_kind == kind
@@ -230,6 +235,7 @@ def stability_metrics(
                 for j, n in enumerate(causes["limit_joints"][sel].sum(0))
                 if n
             },
+            "at_joint_bound": float(causes["at_bound"][sel].mean()),
             "diverged_commands": b_cmd[sel & div].round(3).tolist(),
             "frozen_commands": b_cmd[js & frz].round(3).tolist(),
         }

@@ -30,6 +30,18 @@ ROWS: tuple[tuple[str, tuple[str, ...], str, str], ...] = (
         ".3f",
         "",
     ),
+    (
+        "frames with a joint on its limit (standing; test data: same row below)",
+        ("stability", "standing", "at_joint_bound"),
+        ".3f",
+        "",
+    ),
+    (
+        "  test data: frames with a joint on its limit",
+        ("stability", "data_at_joint_bound"),
+        ".3f",
+        "",
+    ),
     ("freeze (standing)", ("stability", "standing", "freeze_rate"), ".3f", ""),
     ("freeze (test starts)", ("stability", "test", "freeze_rate"), ".3f", ""),
     ("drift FD_win 50-60 s vs 5-15 s", ("stability", "drift", "fd"), ".2f", ""),

@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from runlab.models.config import EvalConfig
 from runlab.models.data import ClipArrays
@@ -23,6 +24,7 @@ from runlab.models.metrics import FeatureScale, fd_with_floor, window_features
 
 LEG_JOINTS = slice(0, 12)
 SETTLE_S = 5.0
+BOUND_TOL = 1e-3  # rad: a joint this close to its MJCF limit sits on the bound
 TURN_RADIUS = 0.5  # m: a yaw rate moves the feet about like this much forward speed per rad/s
 
 
@@ -58,12 +60,24 @@ class SpeedReference:
 
 
 def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> SpeedReference:
+    """Median rolling leg std per gait-speed bin, over steady windows only: a window whose
+    commanded speed spans more than one bin (a start, a stop, a speed change) says nothing about
+    how the legs move at one speed (with it, the 2 s windows around the fixtures' short standing
+    spells made standing itself look like a 0.04 rad shuffle, so standing still at a zero command
+    was judged frozen)."""
     stds, speeds = [], []
     for clip in data.clips:
         if clip.frames < window:
             continue
-        stds.append(rolling_std(clip.joint_pos[:, LEG_JOINTS], window).mean(1))
-        speeds.append(gait_speed(clip.command))
+        g = gait_speed(clip.command)
+        spread = maximum_filter1d(g, window, mode="nearest") - minimum_filter1d(
+            g, window, mode="nearest"
+        )
+        steady = spread < bin_width
+        stds.append(rolling_std(clip.joint_pos[:, LEG_JOINTS], window).mean(1)[steady])
+        speeds.append(g[steady])
+    if not stds or not sum(len(s) for s in stds):
+        return SpeedReference(np.arange(0.0, 2.5 + 2 * bin_width, bin_width), np.full(11, np.nan))
     s, v = np.concatenate(stds), np.concatenate(speeds)
     edges = np.arange(0.0, max(v.max(), 2.5) + 2 * bin_width, bin_width)
     idx = np.clip(np.digitize(v, edges) - 1, 0, len(edges) - 2)
@@ -82,7 +96,9 @@ def divergence_causes(
     with np.errstate(invalid="ignore"):
         m = cfg.joint_limit_margin
         joints = ((q < lower - m) | (q > upper + m)).any(axis=1)
+        bound = (q <= lower + BOUND_TOL) | (q >= upper - BOUND_TOL)
         return {
+            "at_bound": bound.any(axis=2).mean(axis=1),  # (B,) share of frames with a joint there
             "non_finite": ~np.isfinite(traj).all(axis=(1, 2)),
             "z_score": (np.abs(np.nan_to_num(z, nan=np.inf)) > cfg.divergence_z).any(axis=(1, 2)),
             "joint_limit": joints.any(axis=1),
