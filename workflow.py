@@ -48,7 +48,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _task(stage: Stage, ctx: StageContext, ran: dict[str, bool]) -> dict[str, Any]:
-    options = {k: v for k, v in ctx.options.items() if k not in ("json", "force")}
+    # Options that do not change what a stage makes: where its summary goes, forcing a run, and
+    # resuming (an exact resume ends where an uninterrupted run does).
+    options = {k: v for k, v in ctx.options.items() if k not in ("json", "force", "resume")}
 
     def action() -> bool:
         ran[stage.name] = True
