@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from runlab.models.store_adapter import lead_commands, smooth_commands
 
@@ -33,3 +34,8 @@ def test_lead_after_smoothing_labels_standing_frames_with_the_coming_command():
     led = lead_commands(smooth_commands(c, 50.0, 0.3), 50.0, 0.5)
     assert led[70, 0] > 0.05  # 0.2 s before the ramp, the label already asks for motion
     assert smooth_commands(c, 50.0, 0.3)[70, 0] < led[70, 0]
+
+
+def test_a_negative_lead_is_refused():
+    with pytest.raises(ValueError, match="command_lead_s must be >= 0"):
+        lead_commands(_start_from_standing(), 50.0, -0.1)

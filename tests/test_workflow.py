@@ -75,3 +75,23 @@ def test_a_config_override_reruns_the_stage(tmp_path, small_data):
 def test_a_failing_stage_exits_non_zero(tmp_path):
     out = _workflow("retarget", "--source", str(tmp_path / "missing"), data=tmp_path)
     assert out.returncode != 0
+
+
+def test_resume_does_not_change_a_stages_up_to_date_signature(tmp_path):
+    import importlib.util
+
+    from runlab.stage_registry import STAGES
+    from runlab.stages import StageContext
+
+    spec = importlib.util.spec_from_file_location("runlab_workflow", REPO / "workflow.py")
+    workflow = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(workflow)
+    stage = next(s for s in STAGES if s.name == "train-cmg")
+
+    def signature(**options):
+        task = workflow._task(stage, StageContext(tmp_path, options), {})
+        return task["uptodate"][0].config
+
+    plain = signature(resume=False, seeds=None)
+    assert signature(resume=True, seeds=None) == plain  # an exact resume makes the same outputs
+    assert signature(resume=False, seeds="0") != plain  # a real option still counts

@@ -1,11 +1,12 @@
 """Keep a generator's joint positions inside the robot's joint range.
 
-The retargeter stores every frame inside the MJCF range (it clamps there, and some data sits on
-the bound: 2.7 % of the default store's ankle-roll frames), so a generated pose outside it is
-both unreachable for the robot and out of the training distribution; fed back autoregressively it
-drifts further. Bounding the output to the range the data lives in keeps long rollouts on the
-data's support. Works in z units on the whole 58-d frame (velocities are left unbounded), is part
-of the model (training rollouts, inference, ONNX all see it) and is saved with its weights.
+The retargeter stores every frame inside the MJCF range (it clamps there: 2.7 % of the default
+store's training ankle-roll frames are within 0.02 rad of the bound), so a generated pose
+outside it is both unreachable for the robot and out of the training distribution; fed back
+autoregressively it drifts further. Bounding the output to the range the data lives in keeps
+long rollouts on the data's support. Works in z units on the whole 58-d frame (velocities are left
+unbounded), is part of the model (training rollouts, inference, ONNX all see it) and is saved
+with its weights.
 """
 
 from __future__ import annotations

@@ -76,8 +76,9 @@ def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> S
         steady = spread < bin_width
         stds.append(rolling_std(clip.joint_pos[:, LEG_JOINTS], window).mean(1)[steady])
         speeds.append(g[steady])
-    if not stds or not sum(len(s) for s in stds):
-        return SpeedReference(np.arange(0.0, 2.5 + 2 * bin_width, bin_width), np.full(11, np.nan))
+    if not stds or not sum(len(s) for s in stds):  # no steady window: nothing is judged
+        edges = np.arange(0.0, 2.5 + 2 * bin_width, bin_width)
+        return SpeedReference(edges, np.full(len(edges) - 1, np.nan))
     s, v = np.concatenate(stds), np.concatenate(speeds)
     edges = np.arange(0.0, max(v.max(), 2.5) + 2 * bin_width, bin_width)
     idx = np.clip(np.digitize(v, edges) - 1, 0, len(edges) - 2)

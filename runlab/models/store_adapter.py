@@ -33,8 +33,10 @@ def lead_commands(command: np.ndarray, fps: float, lead_s: float) -> np.ndarray:
     a forward command -> start walking", which is what a generator held at a constant command from
     standing must do. The last ``lead`` frames repeat the final label.
     """
+    if lead_s < 0:
+        raise ValueError(f"data.command_lead_s must be >= 0 (a lead, not a lag), got {lead_s}")
     k = round(lead_s * fps)
-    if k <= 0:
+    if k == 0:
         return command
     return np.concatenate([command[k:], np.repeat(command[-1:], min(k, len(command)), axis=0)])[
         : len(command)
