@@ -32,8 +32,8 @@ def _source_files(ctx: StageContext) -> list[Path]:
 
 
 _SIM_MODULES = (
-    "actuators", "commands", "config", "env", "frames", "model", "observations", "physics_cpu",
-    "randomization", "rewards", "state", "variants",
+    "actuators", "commands", "config", "curriculum", "env", "frames", "model", "observations",
+    "physics_cpu", "randomization", "rewards", "state", "variants",
 )  # fmt: skip
 
 JSON = Option("--json", "write the stage summary (counts, metrics, output locations) to this file")
@@ -248,10 +248,13 @@ STAGES: tuple[Stage, ...] = (
         run=_lazy("runlab.policy.train_stage:run"),
         requires=("train-cmg",),
         configs=("policy.toml", "sim/g1.toml", "sim/rewards.toml", "sim/randomization.toml"),
-        code=tuple(f"runlab/sim/{m}.py" for m in _SIM_MODULES)
-        + tuple(
-            f"runlab/policy/{m}.py"
-            for m in ("config", "train", "train_stage", "checkpoint", "rollout", "export")
+        code=(
+            *(f"runlab/sim/{m}.py" for m in _SIM_MODULES),
+            "runlab/models/inference.py",  # the CMG in the loop
+            *(
+                f"runlab/policy/{m}.py"
+                for m in ("config", "train", "train_stage", "checkpoint", "rollout", "export")
+            ),
         ),
         options=(
             JSON,

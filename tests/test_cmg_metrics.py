@@ -131,3 +131,22 @@ def test_speed_reference_uses_steady_windows_so_standing_still_is_not_judged_fro
     assert not judged[0]  # standing still at a zero command is not a freeze
     frz, judged = frozen(still, np.array([[1.0, 0.0, 0.0]]), ref, fps, cfg)
     assert judged[0] and frz[0]  # standing still at 1 m/s is
+
+
+def test_speed_reference_bins_are_centred_on_the_command_grid():
+    """Standing and a 0.25 m/s stroll are different references: 0 m/s reads standing only."""
+    from runlab.models.data import Clip, ClipArrays
+    from runlab.models.stability import speed_reference
+    from runlab.robot import load_g1
+
+    fps, t = 50.0, np.arange(500) / 50.0
+    clips = []
+    for i, (speed, amp) in enumerate([(0.0, 0.0), (0.24, 0.1), (0.5, 0.2)]):
+        q = np.zeros((500, 29))
+        q[:, :12] = amp * np.sin(2 * np.pi * 1.5 * t)[:, None]
+        cmd = np.c_[np.full(500, speed), np.zeros(500), np.zeros(500)]
+        clips.append(Clip(f"c{i}", q, np.gradient(q, 1 / fps, axis=0), cmd))
+    ref = speed_reference(ClipArrays(tuple(clips), fps, load_g1().joint_names), window=100)
+    assert ref.at(0.0) < 0.01  # standing only, not the 0.24 m/s stroll
+    assert ref.at(0.25) == pytest.approx(0.1 / np.sqrt(2), rel=0.05)  # the stroll
+    assert ref.at(0.5) == pytest.approx(0.2 / np.sqrt(2), rel=0.05)

@@ -24,6 +24,10 @@ class CMGRuntime:
         self.device = torch.device(device)
         self.model = gen.model.to(self.device).eval()
         self.norm = gen.normalizer.to(self.device)
+        # the scalings as one fused multiply-add each: at batch 1 the step is overhead-bound
+        n = self.norm
+        self._cmd_scale = 2.0 / (n.cmd_max - n.cmd_min)
+        self._cmd_shift = -1.0 - n.cmd_min * self._cmd_scale
         self.standing = gen.standing.to(self.device, torch.float32)
         self.num_envs = num_envs
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
@@ -65,8 +69,9 @@ class CMGRuntime:
             raise ValueError(
                 f"commands must be ({self.num_envs}, {COMMAND_DIM}), got {tuple(c.shape)}"
             )
-        self._z = self.model.step(self._z, self.norm.command(c), self.generator)
-        self.motion = self.norm.motion_inv(self._z)
+        u = torch.addcmul(self._cmd_shift, c, self._cmd_scale)  # == self.norm.command(c)
+        self._z = self.model.step(self._z, u, self.generator)
+        self.motion = torch.addcmul(self.norm.mean, self._z, self.norm.std)  # norm.motion_inv
         return self.motion
 
     @property

@@ -45,7 +45,10 @@ def grid(cfg: EvalConfig) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SpeedReference:
-    """The data's rolling leg-joint std by :func:`gait_speed` bin."""
+    """The data's rolling leg-joint std by :func:`gait_speed` bin. Bins are centred on multiples
+    of the bin width (0, 0.25, 0.5, ... m/s: the command grid), so a grid speed is judged
+    against data at that speed: with edges on the grid points instead, 0 and 0.25 m/s both read
+    the [0, 0.25) bin, a mix of standing and 0.2 m/s strolling."""
 
     edges: np.ndarray
     std: np.ndarray  # NaN for empty bins
@@ -76,11 +79,12 @@ def speed_reference(data: ClipArrays, window: int, bin_width: float = 0.25) -> S
         steady = spread < bin_width
         stds.append(rolling_std(clip.joint_pos[:, LEG_JOINTS], window).mean(1)[steady])
         speeds.append(g[steady])
+    half = 0.5 * bin_width
     if not stds or not sum(len(s) for s in stds):  # no steady window: nothing is judged
-        edges = np.arange(0.0, 2.5 + 2 * bin_width, bin_width)
+        edges = np.arange(-half, 2.5 + 2 * bin_width, bin_width)
         return SpeedReference(edges, np.full(len(edges) - 1, np.nan))
     s, v = np.concatenate(stds), np.concatenate(speeds)
-    edges = np.arange(0.0, max(v.max(), 2.5) + 2 * bin_width, bin_width)
+    edges = np.arange(-half, max(v.max(), 2.5) + 2 * bin_width, bin_width)
     idx = np.clip(np.digitize(v, edges) - 1, 0, len(edges) - 2)
     med = np.array(
         [np.median(s[idx == i]) if (idx == i).any() else np.nan for i in range(len(edges) - 1)]

@@ -159,6 +159,7 @@ def train_variant(
                         if finished
                         else None
                     ),
+                    "command_level": env.curriculum.level,
                     "fall_fraction": (
                         float(np.mean([e["fell"] for e in finished])) if finished else None
                     ),
@@ -187,6 +188,7 @@ def train_variant(
             "samples_per_s": total * samples / max(1e-9, float(state["wall_s"])),
             "untrained": state["untrained"],
             "trained": trained,
+            "command_level": env.curriculum.level,  # the curriculum's share of the command box
             "checkpoint": str(ckpt),
             "onnx": onnx,
             "tensorboard": str(out / "tensorboard"),

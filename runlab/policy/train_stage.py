@@ -127,6 +127,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                     "samples_per_s",
                     "untrained",
                     "trained",
+                    "command_level",
                     "onnx",
                 )
             }
@@ -140,7 +141,8 @@ def render(summary: dict[str, Any]):
     head.add_row("motion prior", f"{summary['generator']} (store v{summary['store_version']})")
     head.add_row("time", f"{summary['seconds']:.0f} s")
     table = Table(title="untrained → trained (fixed commands, randomisation off)")
-    for col in ("variant", "env steps", "steps/s", "return", "reward/step", "survival", "ONNX Δ"):
+    cols = ("variant", "env steps", "steps/s", "command box", "return", "reward/step", "survival")
+    for col in (*cols, "ONNX Δ"):
         table.add_column(col)
     for v in summary["variants"]:
         u, t = v["untrained"], v["trained"]
@@ -148,6 +150,7 @@ def render(summary: dict[str, Any]):
             v["variant"],
             f"{v['env_steps']:,}",
             f"{v['samples_per_s']:.0f}",
+            f"{v.get('command_level', 1.0):.0%}",
             f"{u['mean_return']:.1f} → {t['mean_return']:.1f}",
             f"{u['mean_reward_per_step']:.2f} → {t['mean_reward_per_step']:.2f}",
             f"{u['survival']:.2f} → {t['survival']:.2f}",

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import torch
 
+from runlab.sim.curriculum import shrink_box
+
 
 class CommandSampler:
     def __init__(
@@ -25,6 +27,7 @@ class CommandSampler:
             round(cfg["resample_s"][1] / control_dt),
         )
         self.standing_fraction = float(cfg.get("standing_fraction", 0.0))
+        self.level = 1.0  # the command curriculum's share of the box (runlab.sim.curriculum)
         self.gen = generator  # a CPU generator: the draws do not depend on the device
         self.device = torch.device(device)
         self.command = torch.zeros((num_envs, 3), device=self.device)
@@ -34,8 +37,9 @@ class CommandSampler:
         k = len(env_ids)
         if k == 0:
             return
+        lo, hi = shrink_box(self.lo, self.hi, self.level)
         u = torch.rand((k, 3), generator=self.gen)
-        cmd = self.lo + u * (self.hi - self.lo)
+        cmd = lo + u * (hi - lo)
         still = torch.rand(k, generator=self.gen) < self.standing_fraction
         cmd[still] = 0.0
         self.command[env_ids] = cmd.to(self.device)

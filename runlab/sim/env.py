@@ -23,6 +23,7 @@ from runlab.sim import frames
 from runlab.sim.actuators import match_joints
 from runlab.sim.commands import CommandSampler
 from runlab.sim.config import SimConfig
+from runlab.sim.curriculum import CommandCurriculum, CurriculumConfig
 from runlab.sim.model import SimModel, build_sim_model
 from runlab.sim.observations import ObservationInputs, actor_observation, critic_observation
 from runlab.sim.randomization import sample_params
@@ -121,6 +122,12 @@ class G1Env(VecEnv):
         self.commands = CommandSampler(
             cfg.sim["commands"], num_envs, self.control_dt, self.gen, device=dev
         )
+        self.curriculum = CommandCurriculum(
+            CurriculumConfig.from_dict(cfg.sim["commands"].get("curriculum")),
+            num_envs,
+            self.control_dt,
+        )
+        self.commands.level = self.curriculum.level
         episode = cfg.sim["episode"]
         self.min_height = float(episode["min_base_height"])
         self.min_up = float(np.cos(np.deg2rad(episode["max_tilt_deg"])))
@@ -309,6 +316,8 @@ class G1Env(VecEnv):
             time_out=time_out & ~terminated,
         )
         dones = terminated | time_out
+        if self.command_schedule is None and self.curriculum.record(int(terminated.sum())):
+            self.commands.level = self.curriculum.level  # applies from the next draw
         extras = self._bookkeeping(terms, reward, dones, terminated)
         extras["time_outs"] = time_out & ~terminated
         done_ids = torch.nonzero(dones).flatten()
@@ -337,6 +346,7 @@ class G1Env(VecEnv):
             for name, value in self.episode_sums.items():
                 log[f"Episode_Reward/{name}"] = (value[ids] / seconds).mean()
             log["Episode_Termination/fell"] = terminated[ids].float().mean()
+            log["Curriculum/command_level"] = torch.tensor(self.curriculum.level)
             for i in ids.tolist():
                 self.finished.append(
                     {
@@ -394,6 +404,7 @@ class G1Env(VecEnv):
         out["command"] = self.commands.command.clone()
         out["countdown"] = self.commands.countdown.clone()
         out["rng"] = self.gen.get_state()
+        out["curriculum"] = self.curriculum.state_dict()
         out["obs_actor"] = self._obs["actor"].clone()
         out["obs_critic"] = self._obs["critic"].clone()
         if self.cmg is not None:
@@ -414,6 +425,8 @@ class G1Env(VecEnv):
         self.commands.command = state["command"].to(dev).clone()
         self.commands.countdown = state["countdown"].to(dev).clone()
         self.gen.set_state(state["rng"])
+        self.curriculum.load_state_dict(state["curriculum"])
+        self.commands.level = self.curriculum.level
         if self.cmg is not None:
             self.cmg.motion = state["cmg_motion"].to(dev).clone()
             self.cmg._z = state["cmg_z"].to(dev).clone()
