@@ -41,6 +41,8 @@ def test_bad_settings_are_refused_with_the_key_named():
         CurriculumConfig(start_level=0.5, promote_s=1.0, demote_s=2.0)
     with pytest.raises(KeyError, match="promote"):
         CurriculumConfig.from_dict({"promote": 3.0})
+    with pytest.raises(ValueError, match="step"):
+        CurriculumConfig.from_dict({"step": "fast"})
     assert not CurriculumConfig.from_dict({"enabled": False, "start_level": 0.2}).enabled
 
 

@@ -316,7 +316,7 @@ class G1Env(VecEnv):
             time_out=time_out & ~terminated,
         )
         dones = terminated | time_out
-        if self.command_schedule is None and self.curriculum.record(int(terminated.sum())):
+        if self.command_schedule is None and self.curriculum.record(terminated):
             self.commands.level = self.curriculum.level  # applies from the next draw
         extras = self._bookkeeping(terms, reward, dones, terminated)
         extras["time_outs"] = time_out & ~terminated
