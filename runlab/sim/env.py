@@ -24,6 +24,7 @@ from runlab.sim.actuators import match_joints
 from runlab.sim.commands import CommandSampler
 from runlab.sim.config import SimConfig
 from runlab.sim.curriculum import CommandCurriculum, CurriculumConfig
+from runlab.sim.gait_start import GaitBank, GaitStartConfig
 from runlab.sim.model import SimModel, build_sim_model
 from runlab.sim.observations import ObservationInputs, actor_observation, critic_observation
 from runlab.sim.randomization import sample_params
@@ -128,11 +129,25 @@ class G1Env(VecEnv):
             self.control_dt,
         )
         self.commands.level = self.curriculum.level
-        episode = cfg.sim["episode"]
+        episode = self._episode = cfg.sim["episode"]
         self.min_height = float(episode["min_base_height"])
         self.min_up = float(np.cos(np.deg2rad(episode["max_tilt_deg"])))
+        self._spawn_data = mujoco.MjData(self.sim.model)
         self.start_qpos, self.start_qvel = self._standing_state(standing, episode)
         self.start_motion = standing.to(dev)
+        self.gait_start = GaitStartConfig.from_dict(episode.get("gait_start"))
+        self.gait_bank = (
+            GaitBank.build(
+                generator,
+                self.commands.lo,
+                self.commands.hi,
+                self.gait_start,
+                self.control_dt,
+                seed=seed,
+            )
+            if generator is not None and self.gait_start.fraction > 0
+            else None
+        )
         # buffers
         n = num_envs
         self.action = torch.zeros((n, 29), device=dev)
@@ -174,20 +189,51 @@ class G1Env(VecEnv):
         }
         return RewardSpec(**{**spec.__dict__, **tensors, "weights": weights})
 
+    def _spawn_height(self, q: np.ndarray, episode: dict) -> float:
+        """Base height putting the lowest foot ``spawn_height_margin`` above the floor, upright."""
+        m = self.sim.model
+        d = self._spawn_data
+        d.qpos[:] = 0.0
+        d.qpos[2], d.qpos[3] = 0.8, 1.0
+        d.qpos[self.sim.qpos_adr] = q
+        mujoco.mj_kinematics(m, d)
+        low = lowest_foot_point(m, d, self.sim.foot_geoms)
+        return 0.8 - low + float(episode["spawn_height_margin"])
+
     def _standing_state(self, motion: torch.Tensor, episode: dict) -> tuple[np.ndarray, np.ndarray]:
         """The reset state: the prior's standing frame, feet just touching the floor."""
         m = self.sim.model
-        d = mujoco.MjData(m)
         qpos = np.zeros(m.nq)
-        qpos[2], qpos[3] = 0.8, 1.0
+        qpos[3] = 1.0
         qpos[self.sim.qpos_adr] = motion[:29].double().numpy()
-        d.qpos[:] = qpos
-        mujoco.mj_forward(m, d)
-        qpos[2] -= lowest_foot_point(m, d, self.sim.foot_geoms) - float(
-            episode["spawn_height_margin"]
-        )
+        qpos[2] = self._spawn_height(qpos[self.sim.qpos_adr], episode)
         qvel = np.zeros(m.nv)
         return qpos, qvel
+
+    def _start_states(self, ids: torch.Tensor) -> tuple[np.ndarray, np.ndarray, torch.Tensor]:
+        """Reset states of ``ids`` (commands already drawn): standing, or with probability
+        ``gait_start.fraction`` during training, a frame of the prior's gait for the command with
+        the commanded base velocity. Returns qpos (k, nq), qvel (k, nv), CMG frames (k, 58)."""
+        k = len(ids)
+        qpos = np.repeat(self.start_qpos[None], k, 0)
+        qvel = np.repeat(self.start_qvel[None], k, 0)
+        motion = self.start_motion.expand(k, 58).clone()
+        if self.gait_bank is None or self.command_schedule is not None:
+            return qpos, qvel, motion
+        pick = torch.rand(k, generator=self.gen) < self.gait_start.fraction
+        if not bool(pick.any()):
+            return qpos, qvel, motion
+        cmd = self.commands.command[ids].cpu()[pick]
+        frames = self.gait_bank.sample(cmd, self.gen)
+        rows = pick.numpy()
+        q = frames[:, :29].double().numpy()
+        qpos[np.ix_(rows.nonzero()[0], self.sim.qpos_adr)] = q
+        qpos[rows, 2] = [self._spawn_height(qi, self._episode) for qi in q]
+        qvel[rows, 0:2] = cmd[:, :2].double().numpy()  # heading = world x at reset
+        qvel[rows, 5] = cmd[:, 2].double().numpy()
+        qvel[rows, 6:] = frames[:, 29:].double().numpy()
+        motion[pick.to(motion.device)] = frames.to(motion.device)
+        return qpos, qvel, motion
 
     # -- VecEnv ---------------------------------------------------------------------------------
     def get_observations(self) -> TensorDict:
@@ -230,14 +276,12 @@ class G1Env(VecEnv):
         self.physics.set_params(idx, params)
         for name in self.params:  # kept on the CPU with the generator that drew them
             self.params[name][idx] = getattr(params, name).to(self.params[name].dtype)
-        self.physics.set_state(
-            idx, np.repeat(self.start_qpos[None], k, 0), np.repeat(self.start_qvel[None], k, 0)
-        )
+        self.commands.draw(ids)
+        qpos, qvel, motion = self._start_states(ids)
+        self.physics.set_state(idx, qpos, qvel)
         if self.cmg is not None:
-            self.cmg.reset(ids, self.start_motion.expand(k, 58))
-        q0 = torch.as_tensor(
-            self.start_qpos[self.sim.qpos_adr], dtype=torch.float32, device=self.dev
-        )
+            self.cmg.reset(ids, motion)
+        q0 = torch.as_tensor(qpos[:, self.sim.qpos_adr], dtype=torch.float32, device=self.dev)
         self.target[ids] = q0
         self.action[ids] = 0.0
         self.action_prev[ids] = 0.0
@@ -247,7 +291,6 @@ class G1Env(VecEnv):
         self.episode_return[ids] = 0.0
         for v in self.episode_sums.values():
             v[ids] = 0.0
-        self.commands.draw(ids)
 
     def _advance_reference(self, ids_reset: torch.Tensor | None = None) -> None:
         """The CMG's next frame under the current command: the reference of the next action."""
