@@ -32,7 +32,8 @@ def _source_files(ctx: StageContext) -> list[Path]:
 
 
 _SIM_MODULES = (
-    "actuators", "commands", "config", "curriculum", "env", "frames", "model", "observations",
+    "actuators", "commands", "config", "curriculum", "env", "frames", "gait_start", "model",
+    "observations",
     "physics_cpu", "randomization", "rewards", "state", "variants",
 )  # fmt: skip
 
