@@ -109,7 +109,7 @@ def env_steps(env: G1Env, snapshot_state: dict, steps: int) -> float:
     return env.num_envs * steps / (time.perf_counter() - start)
 
 
-def ppo_samples(gen: Generator, sim, iterations: int, envs: int, threads: int) -> dict:
+def ppo_samples(gen: Generator, sim, cfg, iterations: int, envs: int, threads: int) -> dict:
     from runlab.policy.config import load_policy_config
     from runlab.policy.train import train_variant
 
@@ -123,7 +123,7 @@ def ppo_samples(gen: Generator, sim, iterations: int, envs: int, threads: int) -
         ]
     )
     with tempfile.TemporaryDirectory() as tmp:
-        r = train_variant(pcfg, load_sim_config(), gen, "run", Path(tmp), sim=sim)
+        r = train_variant(pcfg, cfg, gen, "run", Path(tmp), sim=sim)
     return {"samples_per_s": r["samples_per_s"], "env_steps": r["env_steps"], "wall_s": r["wall_s"]}
 
 
@@ -138,10 +138,16 @@ def main() -> None:
     ap.add_argument("--checkpoint", type=Path)
     ap.add_argument("--ppo-iterations", type=int, default=5)
     ap.add_argument("--json", type=Path)
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        help="simulator override, e.g. --set sim.episode.gait_start.fraction=0",
+    )
     args = ap.parse_args()
     torch.set_num_threads(args.torch_threads)
     gen = load_generator(args.checkpoint) if args.checkpoint else random_generator()
-    cfg = load_sim_config()
+    cfg = load_sim_config(args.set)
     sim = build_sim_model(cfg)
     env = G1Env(cfg, gen, Variant("run"), args.envs, seed=0, nthread=args.threads, sim=sim)
     for _ in range(20):  # leave the exact spawn state: some envs fall and reset, as in training
@@ -163,6 +169,7 @@ def main() -> None:
         "env_steps_per_s_per_core": ours / args.threads,
         "ratio_env_to_raw": ours / raw_best,
         "goal_ratio": 0.8,
+        "overrides": args.set,
         "machine": {
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
@@ -171,7 +178,7 @@ def main() -> None:
         },
     }
     if args.ppo_iterations > 0:
-        result["ppo"] = ppo_samples(gen, sim, args.ppo_iterations, args.envs, args.threads)
+        result["ppo"] = ppo_samples(gen, sim, cfg, args.ppo_iterations, args.envs, args.threads)
     print(json.dumps(result, indent=2))
     if args.json:
         args.json.write_text(json.dumps(result, indent=2) + "\n")

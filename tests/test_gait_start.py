@@ -44,6 +44,10 @@ def test_bad_settings_are_refused_with_the_key_named():
         GaitStartConfig.from_dict({"fraction": "half"})
     with pytest.raises(ValueError, match="grid"):
         GaitStartConfig.from_dict({"grid": [0.25, 0.0, 0.25]})
+    with pytest.raises(ValueError, match="grid"):
+        GaitStartConfig.from_dict({"grid": 0.25})
+    with pytest.raises(ValueError, match="grid"):
+        GaitStartConfig.from_dict({"grid": [0.25, 0.15]})
     assert GaitStartConfig.from_dict(None).fraction == 0.0
 
 

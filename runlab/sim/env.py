@@ -129,11 +129,12 @@ class G1Env(VecEnv):
             self.control_dt,
         )
         self.commands.level = self.curriculum.level
-        episode = self._episode = cfg.sim["episode"]
+        episode = cfg.sim["episode"]
+        self._spawn_margin = float(episode["spawn_height_margin"])
         self.min_height = float(episode["min_base_height"])
         self.min_up = float(np.cos(np.deg2rad(episode["max_tilt_deg"])))
         self._spawn_data = mujoco.MjData(self.sim.model)
-        self.start_qpos, self.start_qvel = self._standing_state(standing, episode)
+        self.start_qpos, self.start_qvel = self._standing_state(standing)
         self.start_motion = standing.to(dev)
         self.gait_start = GaitStartConfig.from_dict(episode.get("gait_start"))
         self.gait_bank = (
@@ -189,7 +190,7 @@ class G1Env(VecEnv):
         }
         return RewardSpec(**{**spec.__dict__, **tensors, "weights": weights})
 
-    def _spawn_height(self, q: np.ndarray, episode: dict) -> float:
+    def _spawn_height(self, q: np.ndarray) -> float:
         """Base height putting the lowest foot ``spawn_height_margin`` above the floor, upright."""
         m = self.sim.model
         d = self._spawn_data
@@ -198,15 +199,15 @@ class G1Env(VecEnv):
         d.qpos[self.sim.qpos_adr] = q
         mujoco.mj_kinematics(m, d)
         low = lowest_foot_point(m, d, self.sim.foot_geoms)
-        return 0.8 - low + float(episode["spawn_height_margin"])
+        return 0.8 - low + self._spawn_margin
 
-    def _standing_state(self, motion: torch.Tensor, episode: dict) -> tuple[np.ndarray, np.ndarray]:
+    def _standing_state(self, motion: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         """The reset state: the prior's standing frame, feet just touching the floor."""
         m = self.sim.model
         qpos = np.zeros(m.nq)
         qpos[3] = 1.0
         qpos[self.sim.qpos_adr] = motion[:29].double().numpy()
-        qpos[2] = self._spawn_height(qpos[self.sim.qpos_adr], episode)
+        qpos[2] = self._spawn_height(qpos[self.sim.qpos_adr])
         qvel = np.zeros(m.nv)
         return qpos, qvel
 
@@ -228,7 +229,7 @@ class G1Env(VecEnv):
         rows = pick.numpy()
         q = frames[:, :29].double().numpy()
         qpos[np.ix_(rows.nonzero()[0], self.sim.qpos_adr)] = q
-        qpos[rows, 2] = [self._spawn_height(qi, self._episode) for qi in q]
+        qpos[rows, 2] = [self._spawn_height(qi) for qi in q]
         qvel[rows, 0:2] = cmd[:, :2].double().numpy()  # heading = world x at reset
         qvel[rows, 5] = cmd[:, 2].double().numpy()
         qvel[rows, 6:] = frames[:, 29:].double().numpy()

@@ -46,6 +46,8 @@ class GaitStartConfig:
         if unknown:
             raise KeyError(f"unknown episode.gait_start keys: {sorted(unknown)}")
         grid = cfg.pop("grid", GaitStartConfig.grid)
+        if not isinstance(grid, list | tuple):
+            raise ValueError(f"episode.gait_start grid must be a list of 3 steps, not {grid!r}")
         bad = {k: v for k, v in cfg.items() if type(v) not in (int, float)}
         if bad or not all(type(g) in (int, float) for g in grid):
             raise ValueError(f"episode.gait_start values must be numbers, not {bad or grid}")
