@@ -6,6 +6,7 @@ order is the MJCF order (also that of the Unitree LAFAN1 CSV and of mjlab).
 
 from __future__ import annotations
 
+import fnmatch
 import os
 from dataclasses import dataclass, field
 from functools import cache, cached_property
@@ -14,10 +15,21 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from runlab.config import load_toml
+from runlab.config import ConfigError, load_toml
 
 ROBOT_CONFIG = "robot/g1.toml"
 NUM_JOINTS = 29
+
+
+def match_joints(names: tuple[str, ...], patterns: list[str]) -> np.ndarray:
+    """Indices of the joints matching any glob pattern; a pattern matching nothing is an error."""
+    hits: set[int] = set()
+    for pattern in patterns:
+        found = [i for i, n in enumerate(names) if fnmatch.fnmatchcase(n, pattern)]
+        if not found:
+            raise ConfigError(f"joint pattern {pattern!r} matches no G1 joint")
+        hits.update(found)
+    return np.array(sorted(hits), dtype=np.int64)
 
 
 class RobotModelError(RuntimeError):

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from runlab.config import ConfigError
 from runlab.datasets.store import ClipStore
 from runlab.paths import body_models_dir, fixtures_dir
 from runlab.pipeline.batch import run_retarget
@@ -155,3 +156,33 @@ def test_config_change_retargets_again_and_keeps_old_version(tmp_path, small_dat
         != s.clips(1)["retarget_config_hash"][0].as_py()
     )
     assert s.frames(1).num_rows == s.frames(0).num_rows  # replaced, not duplicated
+
+
+def _wrist_speed_p99(result, g1) -> float:
+    wrists = [i for i, n in enumerate(g1.joint_names) if "wrist" in n]
+    return float(
+        np.percentile(np.abs(np.diff(result.motion.joint_pos[:, wrists], axis=0)), 99) * 50
+    )
+
+
+def test_wrist_posture_cost_keeps_the_wrists_from_jittering(small_data, walk, g1):
+    """The default per-joint posture cost holds the weakly determined wrists; without it they
+    jump back and forth against the arm-torso collision limit."""
+    loose = load_retarget_config(overrides={"ik.posture_joint_costs": {}})
+    free = retarget_human(_human(small_data, "walk_1p3", loose, 6.0), loose, g1, ClipIK(loose, g1))
+    assert _wrist_speed_p99(walk, g1) < 0.5
+    assert _wrist_speed_p99(free, g1) > 1.5
+    assert walk.metrics["keypoint_error_mm"] < free.metrics["keypoint_error_mm"] + 2.0
+
+
+@pytest.mark.parametrize(
+    ("costs", "message"),
+    [
+        ({"*_wrist_typo*": 1.0}, "'\\*_wrist_typo\\*' matches no G1 joint"),
+        ({"*_wrist_*": -1.0}, ">= 0"),
+    ],
+)
+def test_bad_posture_joint_costs_are_refused(g1, costs, message):
+    bad = load_retarget_config(overrides={"ik.posture_joint_costs": costs})
+    with pytest.raises(ConfigError, match=message):
+        ClipIK(bad, g1)

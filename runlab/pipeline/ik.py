@@ -15,10 +15,11 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from runlab.config import ConfigError
 from runlab.pipeline.ik_limits import FloorLimit, StepCollisionAvoidanceLimit
 from runlab.pipeline.retarget_config import RetargetConfig
 from runlab.pipeline.targets import IKTargets
-from runlab.robot import G1, resolve_model_path
+from runlab.robot import G1, match_joints, resolve_model_path
 
 
 class IKDivergedError(RuntimeError):
@@ -59,7 +60,7 @@ class ClipIK:
             for b in (config.bodies[i] for i in self.active)
         ]
         self.base_costs = np.array([config.bodies[i].position_cost for i in self.active])
-        self.posture = mink.PostureTask(self.model, cost=cfg["posture_cost"])
+        self.posture = mink.PostureTask(self.model, cost=posture_costs(cfg, g1, self.model.nv))
         self.posture.set_target(g1.default_qpos(cfg["posture_pose"]))
         coll = cfg["collision"]
         pairs = [(_geom_names(self.model, a), _geom_names(self.model, b)) for a, b in coll["pairs"]]
@@ -148,6 +149,20 @@ class ClipIK:
         if not np.all(np.isfinite(qpos)):
             raise IKDivergedError("non-finite joint angles")
         return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1))
+
+
+def posture_costs(ik: dict, g1: G1, nv: int) -> np.ndarray:
+    """Per-DOF posture cost: ``posture_cost`` everywhere, ``posture_joint_costs`` where a joint
+    pattern names a joint. Joints the targets barely determine (the wrists, under a light hand
+    orientation task) otherwise drift in the null space and jump when a collision limit engages."""
+    cost = np.full(nv, float(ik["posture_cost"]))
+    base = nv - len(g1.joint_names)  # the floating base's tangent DOFs come first
+    for pattern, value in ik.get("posture_joint_costs", {}).items():
+        if not isinstance(value, (int, float)) or value < 0:
+            raise ConfigError(f"[ik.posture_joint_costs] {pattern!r}: cost must be a number >= 0, "
+                              f"got {value!r}")  # fmt: skip
+        cost[base + match_joints(g1.joint_names, [pattern])] = float(value)
+    return cost
 
 
 def _tangent_velocity(model: mujoco.MjModel, q0: np.ndarray, q1: np.ndarray, dt: float):

@@ -6,7 +6,6 @@ order system of the same natural frequency, whatever its reflected inertia (mjla
 
 from __future__ import annotations
 
-import fnmatch
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -14,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from runlab.config import ConfigError
+from runlab.robot import match_joints
 
 
 @dataclass(frozen=True)
@@ -27,17 +27,6 @@ class JointActuation:
     kd: np.ndarray
     effort: np.ndarray
     action_scale: np.ndarray
-
-
-def match_joints(names: tuple[str, ...], patterns: list[str]) -> np.ndarray:
-    """Indices of the joints matching any glob pattern; a pattern matching nothing is an error."""
-    hits: set[int] = set()
-    for pattern in patterns:
-        found = [i for i, n in enumerate(names) if fnmatch.fnmatchcase(n, pattern)]
-        if not found:
-            raise ConfigError(f"joint pattern {pattern!r} matches no G1 joint")
-        hits.update(found)
-    return np.array(sorted(hits), dtype=np.int64)
 
 
 def joint_actuation(names: tuple[str, ...], actuation: dict[str, Any]) -> JointActuation:

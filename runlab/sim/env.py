@@ -19,8 +19,8 @@ from tensordict import TensorDict
 
 from runlab.models.checkpoint import Generator
 from runlab.models.inference import CMGRuntime
+from runlab.robot import match_joints
 from runlab.sim import frames
-from runlab.sim.actuators import match_joints
 from runlab.sim.commands import CommandSampler
 from runlab.sim.config import SimConfig
 from runlab.sim.curriculum import CommandCurriculum, CurriculumConfig
