@@ -180,6 +180,7 @@ def test_wrist_posture_cost_keeps_the_wrists_from_jittering(small_data, walk, g1
     [
         ({"*_wrist_typo*": 1.0}, "'\\*_wrist_typo\\*' matches no G1 joint"),
         ({"*_wrist_*": -1.0}, ">= 0"),
+        ("wrists=1", "must be a table"),
     ],
 )
 def test_bad_posture_joint_costs_are_refused(g1, costs, message):

@@ -157,7 +157,11 @@ def posture_costs(ik: dict, g1: G1, nv: int) -> np.ndarray:
     orientation task) otherwise drift in the null space and jump when a collision limit engages."""
     cost = np.full(nv, float(ik["posture_cost"]))
     base = nv - len(g1.joint_names)  # the floating base's tangent DOFs come first
-    for pattern, value in ik.get("posture_joint_costs", {}).items():
+    per_joint = ik.get("posture_joint_costs", {})
+    if not isinstance(per_joint, dict):
+        raise ConfigError(f"[ik] posture_joint_costs must be a table of joint pattern -> cost, "
+                          f"got {per_joint!r}")  # fmt: skip
+    for pattern, value in per_joint.items():
         if not isinstance(value, (int, float)) or value < 0:
             raise ConfigError(f"[ik.posture_joint_costs] {pattern!r}: cost must be a number >= 0, "
                               f"got {value!r}")  # fmt: skip
