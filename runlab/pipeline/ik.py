@@ -165,7 +165,11 @@ def posture_costs(ik: dict, g1: G1, nv: int) -> np.ndarray:
         if not isinstance(value, (int, float)) or value < 0:
             raise ConfigError(f"[ik.posture_joint_costs] {pattern!r}: cost must be a number >= 0, "
                               f"got {value!r}")  # fmt: skip
-        cost[base + match_joints(g1.joint_names, [pattern])] = float(value)
+        try:
+            joints = match_joints(g1.joint_names, [pattern])
+        except ConfigError as exc:
+            raise ConfigError(f"[ik.posture_joint_costs] {exc}") from None
+        cost[base + joints] = float(value)
     return cost
 
 
