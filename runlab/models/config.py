@@ -54,6 +54,7 @@ class BaselineConfig:
     beta: float = 0.2  # KL weight
     residual: bool = False
     joint_range: bool = False  # as CMGModelConfig.joint_range
+    epochs: int = 0  # 0: train.epochs; else the baseline's own count (see train_config_for)
 
 
 @dataclass(frozen=True)
@@ -64,11 +65,14 @@ class ScheduleConfig:
     detach_feedback: bool = False  # False: back-propagate through fed-back predictions
 
 
+SAMPLER_FEATURES = ("speed", "vx", "gait_speed")
+
+
 @dataclass(frozen=True)
 class SamplerConfig:
     """Weights of runlab.datasets.sampler over the store's fixed histogram bins of ``feature``."""
 
-    feature: str = "speed"  # speed | vx: which window mean the weights flatten
+    feature: str = "speed"  # speed | vx | gait_speed: which window mean the weights flatten
     alpha: float = 1.0  # weight = count ** -alpha (0: uniform)
     max_weight_ratio: float = 50.0
 
@@ -196,7 +200,7 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
     seeds = tuple(int(s) for s in raw.get("seeds", (0, 1, 2)))
     if not seeds:
         raise ConfigError(f"{where}: seeds must list at least one seed")
-    return CMGConfig(
+    cfg = CMGConfig(
         raw=raw,
         data=_section(DataConfig, raw.get("data", {}), f"{where} [data]"),
         normalization=_section(
@@ -210,6 +214,14 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         models=models,
         fps=float(raw.get("fps", 50.0)),
     )
+    if cfg.baseline.epochs < 0:
+        raise ConfigError(f"{where} [baseline] epochs must be >= 0 (0: train.epochs)")
+    if cfg.train.sampler.feature not in SAMPLER_FEATURES:
+        raise ConfigError(
+            f"{where} [train.sampler] feature must be one of {SAMPLER_FEATURES}, "
+            f"not {cfg.train.sampler.feature!r}"
+        )
+    return cfg
 
 
 def load_cmg_config(

@@ -9,6 +9,7 @@ the checkpoint saves, so an interrupted run resumed from ``last.pt`` continues b
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -22,7 +23,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from torch import nn
 
 from runlab.models.checkpoint import Generator, build_model
-from runlab.models.config import CMGConfig, TrainConfig, section_dict
+from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, section_dict
 from runlab.models.data import Split, Windows, make_windows
 from runlab.models.joint_range import z_bounds
 from runlab.models.normalization import Normalizer
@@ -104,27 +105,47 @@ def standing_frame(split: Split) -> np.ndarray:
     return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)])
 
 
+def window_feature(windows: Windows, feature: str) -> np.ndarray:
+    """Per window, the mean of what the sampler balances: planar speed, vx, or gait speed
+    |(vx, vy, r ωz)| (runlab.models.stability.gait_speed). Planar speed files turning in place
+    with standing, so the flattened histogram draws it at a quarter of its share of the data;
+    gait speed gives it the weight of walking as fast as its feet move."""
+    if feature not in SAMPLER_FEATURES:
+        raise ValueError(f"train.sampler.feature must be one of {SAMPLER_FEATURES}: {feature!r}")
+    from runlab.models.stability import gait_speed
+
+    rows = windows.starts[:, None] + np.arange(windows.length)[None, :]
+    cmd = windows.command[rows].astype(np.float64)
+    if feature == "vx":
+        return cmd[..., 0].mean(1)
+    if feature == "speed":
+        return np.hypot(cmd[..., 0], cmd[..., 1]).mean(1)
+    return gait_speed(cmd).mean(1)
+
+
 def window_sampler(windows: Windows, tc: TrainConfig, seed: int):
-    """The store's speed-balanced sampler over these windows (their mean speed or vx)."""
+    """The store's speed-balanced sampler over these windows; gait speed uses the speed bins."""
     from runlab.datasets.sampler import SpeedBalancedSampler
     from runlab.datasets.store_config import load_store_config
 
     sc = tc.sampler
-    if sc.feature not in ("speed", "vx"):
-        raise ValueError(f"train.sampler.feature must be 'speed' or 'vx', got {sc.feature!r}")
-    rows = windows.starts[:, None] + np.arange(windows.length)[None, :]
-    cmd = windows.command[rows].astype(np.float64)
-    values = (
-        np.hypot(cmd[..., 0], cmd[..., 1]).mean(1) if sc.feature == "speed" else cmd[..., 0].mean(1)
-    )
+    values = window_feature(windows, sc.feature)
     return SpeedBalancedSampler(
         values,
-        load_store_config().bins[sc.feature],
+        load_store_config().bins["speed" if sc.feature == "gait_speed" else sc.feature],
         alpha=sc.alpha,
         max_weight_ratio=sc.max_weight_ratio,
         seed=seed + 1,
         feature=sc.feature,
     )
+
+
+def train_config_for(kind: str, cfg: CMGConfig) -> TrainConfig:
+    """The training settings of one generator kind: the baseline may stop at its own epoch count
+    (the CVAE's FD_frame got worse from 48 to 72 epochs while the CMG's improved); the rest is
+    shared so that the comparison is between models, not recipes."""
+    epochs = cfg.baseline.epochs if kind == "baseline" else 0
+    return dataclasses.replace(cfg.train, epochs=epochs) if epochs > 0 else cfg.train
 
 
 @dataclass
@@ -152,7 +173,7 @@ class Trainer:
     ):
         self.kind, self.cfg, self.seed, self.out_dir = kind, cfg, seed, Path(out_dir)
         self.meta, self.progress = dict(meta or {}), progress
-        tc = cfg.train
+        tc = self.train_cfg = train_config_for(kind, cfg)
         nc = cfg.normalization
         self.normalizer = Normalizer.fit(
             split.train.motion(),
@@ -288,7 +309,7 @@ class Trainer:
     # --- loop --------------------------------------------------------------------------------
 
     def train_epoch(self, bar: Progress | None = None, task: Any = None) -> dict[str, float]:
-        tc = self.cfg.train
+        tc = self.train_cfg
         p = student_probability(self.epoch, tc.schedule)
         self.model.train()
         losses, auxes = [], []
@@ -337,7 +358,7 @@ class Trainer:
 
         start = time.perf_counter()
         resumed = self.resume() if resume else None
-        tc = self.cfg.train
+        tc = self.train_cfg
         step0 = self.epoch * tc.iterations_per_epoch
         writer = SummaryWriter(str(self.out_dir / "tensorboard"), purge_step=step0 or None)
         last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
