@@ -5,14 +5,28 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+import pytest
 import torch
 
+from runlab.config import ConfigError
 from runlab.models.cmg import CMG
-from runlab.models.config import CMGModelConfig, ScheduleConfig, TrainConfig, load_cmg_config
-from runlab.models.data import make_windows, split_clips
+from runlab.models.config import (
+    CMGModelConfig,
+    SamplerConfig,
+    ScheduleConfig,
+    TrainConfig,
+    load_cmg_config,
+)
+from runlab.models.data import Windows, make_windows, split_clips
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 from runlab.models.synthetic import synthetic_clips
-from runlab.models.train_cmg import Trainer, rollout_loss, window_sampler
+from runlab.models.train_cmg import (
+    Trainer,
+    rollout_loss,
+    train_config_for,
+    window_feature,
+    window_sampler,
+)
 from runlab.robot import load_g1
 
 TINY = [
@@ -108,6 +122,46 @@ def test_weighted_sampler_flattens_speeds():
     sampler = window_sampler(windows, TrainConfig(), seed=0)
     report = sampler.report(n_draws=20_000)
     assert report.ratio_after_sampled > report.ratio_before
+
+
+def _windows(commands: list[tuple[float, float, float, int]]) -> Windows:
+    """Windows of 5 frames over segments of constant (vx, vy, wz) held for n frames."""
+    cmd = np.concatenate([np.tile([[vx, vy, wz]], (n, 1)) for vx, vy, wz, n in commands])
+    starts = np.concatenate(
+        [
+            o + np.arange(n - 4)
+            for o, (*_, n) in zip(np.cumsum([0] + [c[3] for c in commands]), commands, strict=False)
+        ]
+    )
+    return Windows(np.zeros((len(cmd), 58), np.float32), cmd.astype(np.float32), starts, 5)
+
+
+def test_gait_speed_sampler_draws_turning_in_place_as_a_gait_not_as_standing():
+    # Standing dominates the slowest bin; turning in place shares it when only (vx, vy) counts.
+    w = _windows([(0.0, 0.0, 0.0, 2000), (0.0, 0.0, 0.5, 200), (1.0, 0.0, 0.0, 1000)])
+    turning = w.command[w.starts, 2] > 0.25
+
+    def share(feature: str) -> float:
+        sampler = window_sampler(w, TrainConfig(sampler=SamplerConfig(feature=feature)), seed=0)
+        return float(turning[sampler.indices(0, 20_000)].mean())
+
+    np.testing.assert_allclose(window_feature(w, "gait_speed")[turning], 0.25)
+    assert share("speed") < 0.06  # about 200/2200 of the slowest bin's half
+    assert share("gait_speed") > 0.25  # a bin of its own: about a third of all draws
+    with pytest.raises(ValueError, match="gait_speed"):
+        window_feature(w, "yaw")
+
+
+def test_the_baseline_may_train_for_its_own_epoch_count():
+    cfg = load_cmg_config("cmg.toml", [*TINY, "baseline.epochs=3"])
+    assert train_config_for("baseline", cfg).epochs == 3
+    assert train_config_for("cmg", cfg).epochs == cfg.train.epochs
+    shared = load_cmg_config("cmg.toml", [*TINY, "baseline.epochs=0"])
+    assert train_config_for("baseline", shared) == shared.train
+    with pytest.raises(ConfigError, match="epochs"):
+        load_cmg_config("cmg.toml", ["baseline.epochs=-1"])
+    with pytest.raises(ConfigError, match="feature"):
+        load_cmg_config("cmg.toml", ["train.sampler.feature=yaw"])
 
 
 def _trainer(tmp_path, name):
