@@ -181,9 +181,23 @@ def test_wrist_posture_cost_keeps_the_wrists_from_jittering(small_data, walk, g1
         ({"*_wrist_typo*": 1.0}, "'\\*_wrist_typo\\*' matches no G1 joint"),
         ({"*_wrist_*": -1.0}, ">= 0"),
         ("wrists=1", "must be a table"),
+        ({"*_wrist_*": True}, "must be a number"),
     ],
 )
 def test_bad_posture_joint_costs_are_refused(g1, costs, message):
     bad = load_retarget_config(overrides={"ik.posture_joint_costs": costs})
     with pytest.raises(ConfigError, match=message):
         ClipIK(bad, g1)
+
+
+def test_a_bad_ik_setting_stops_the_batch_once_and_leaves_the_store_as_it_was(tmp_path, small_data):
+    src = _source(tmp_path, small_data, ["side_step_left"])
+    store = tmp_path / "store"
+    models = body_models_dir(small_data)
+    run_retarget(src, store, load_retarget_config(), models, True, progress=False)
+    bad = load_retarget_config(
+        overrides={"ik.posture_cost": 0.05, "ik.posture_joint_costs": {"*_wrist_typo*": 1.0}}
+    )
+    with pytest.raises(ConfigError, match="matches no G1 joint"):  # before any clip is solved
+        run_retarget(src, store, bad, models, True, progress=False)
+    assert ClipStore(store).latest_version() == 0

@@ -100,6 +100,10 @@ def run_retarget(
             up_to_date.append(cid)
             continue
         jobs.append(ClipJob(path, cid, sha, kind, config.raw, body_models, body_models_synthetic))
+    if jobs:
+        from runlab.pipeline.ik import check_ik_config
+
+        check_ik_config(config)
     outcomes = _run_jobs(jobs, workers, backend, ray_address, progress)
     skipped = [(o.clip_id, o.error) for o in outcomes if o.error and o.error.startswith("skipped")]
     stored = [o for o in outcomes if not (o.error and o.error.startswith("skipped"))]

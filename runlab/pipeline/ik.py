@@ -151,6 +151,14 @@ class ClipIK:
         return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1))
 
 
+def check_ik_config(config: RetargetConfig, g1: G1 | None = None) -> None:
+    """Build the IK once: a bad [ik] setting (a posture pattern, a collision geom, a solver
+    option) then fails before the batch with one ConfigError, not once in every clip's worker."""
+    from runlab.robot import load_g1
+
+    ClipIK(config, g1 or load_g1())
+
+
 def posture_costs(ik: dict, g1: G1, nv: int) -> np.ndarray:
     """Per-DOF posture cost: ``posture_cost`` everywhere, ``posture_joint_costs`` where a joint
     pattern names a joint. Joints the targets barely determine (the wrists, under a light hand
@@ -162,7 +170,7 @@ def posture_costs(ik: dict, g1: G1, nv: int) -> np.ndarray:
         raise ConfigError(f"[ik] posture_joint_costs must be a table of joint pattern -> cost, "
                           f"got {per_joint!r}")  # fmt: skip
     for pattern, value in per_joint.items():
-        if not isinstance(value, (int, float)) or value < 0:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
             raise ConfigError(f"[ik.posture_joint_costs] {pattern!r}: cost must be a number >= 0, "
                               f"got {value!r}")  # fmt: skip
         try:
