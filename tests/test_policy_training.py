@@ -57,6 +57,13 @@ def test_checkpoints_load_weights_only_and_onnx_matches(tmp_path, tiny_generator
     assert result["onnx"]["max_abs_diff"] < 1e-5
     for key in ("mean_return", "survival", "mean_length_s"):
         assert key in result["untrained"] and key in result["trained"]
+    episodes = result["trained"]["episodes_by_command"]
+    assert len(episodes) == result["trained"]["episodes"]
+    assert episodes[0]["vx"] == 0.0 and episodes[-1]["vx"] == 2.5  # the check's speed sweep
+    fell = [e["fell"] for e in episodes]
+    assert result["trained"]["survival"] == 1.0 - sum(fell) / len(fell)
+    mean_length = sum(e["length_s"] for e in episodes) / len(episodes)
+    assert abs(mean_length - result["trained"]["mean_length_s"]) < 0.01
     rsl = sorted((tmp_path / "one" / "tensorboard").glob("model_*.pt"))
     assert rsl and "actor_state_dict" in torch.load(rsl[-1], weights_only=True)
 

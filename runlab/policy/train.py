@@ -58,6 +58,7 @@ def quick_check(
         env.close()
         policy.reset()  # the check's batch size must not leak into training's recurrent state
     seconds = ep.lengths / ep.fps
+    command = ep.arrays["command"][:, 0]
     return {
         "episodes": n,
         "episode_s": steps / ep.fps,
@@ -65,6 +66,16 @@ def quick_check(
         "mean_reward_per_step": float(ep.returns().sum() / max(1, ep.lengths.sum())),
         "mean_length_s": float(seconds.mean()),
         "survival": float(1.0 - ep.fell.mean()),
+        # Per episode, so that "survival 1/16" reads as "stands at 0 m/s, falls at every speed".
+        "episodes_by_command": [
+            {
+                "vx": round(float(c[0]), 3),
+                "wz": round(float(c[2]), 3),
+                "length_s": round(float(s), 2),
+                "fell": bool(f),
+            }
+            for c, s, f in zip(command, seconds, ep.fell, strict=True)
+        ],
     }
 
 
