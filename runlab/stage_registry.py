@@ -172,6 +172,7 @@ STAGES: tuple[Stage, ...] = (
                 "train_cmg",
                 "checkpoint",
                 "export",
+                "stability",  # gait_speed: what the sampler balances
                 "train_cmg_stage",
             )
         ),
