@@ -172,7 +172,7 @@ STAGES: tuple[Stage, ...] = (
                 "train_cmg",
                 "checkpoint",
                 "export",
-                "stability",  # gait_speed: what the sampler balances
+                "gait_speed",
                 "train_cmg_stage",
             )
         ),
@@ -216,6 +216,7 @@ STAGES: tuple[Stage, ...] = (
                 "gait_metrics",
                 "stance",
                 "stability",
+                "gait_speed",
                 "rollout",
                 "report",
                 "plots",

@@ -20,19 +20,12 @@ from scipy.ndimage import maximum_filter1d, minimum_filter1d
 from runlab.models.config import EvalConfig
 from runlab.models.data import ClipArrays
 from runlab.models.gait_metrics import rolling_std
+from runlab.models.gait_speed import gait_speed
 from runlab.models.metrics import FeatureScale, fd_with_floor, window_features
 
 LEG_JOINTS = slice(0, 12)
 SETTLE_S = 5.0
 BOUND_TOL = 1e-3  # rad: a joint this close to its MJCF limit sits on the bound
-TURN_RADIUS = 0.5  # m: a yaw rate moves the feet about like this much forward speed per rad/s
-
-
-def gait_speed(command: np.ndarray) -> np.ndarray:
-    """How fast the legs must move for a command: |(vx, vy, TURN_RADIUS * ωz)|. Keys the data's
-    leg motion so that turning in place is compared with turning data, standing with standing."""
-    c = np.asarray(command, np.float64)
-    return np.sqrt(c[..., 0] ** 2 + c[..., 1] ** 2 + (TURN_RADIUS * c[..., 2]) ** 2)
 
 
 def grid(cfg: EvalConfig) -> np.ndarray:

@@ -25,6 +25,7 @@ from torch import nn
 from runlab.models.checkpoint import Generator, build_model
 from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, section_dict
 from runlab.models.data import Split, Windows, make_windows
+from runlab.models.gait_speed import gait_speed
 from runlab.models.joint_range import z_bounds
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
@@ -107,13 +108,11 @@ def standing_frame(split: Split) -> np.ndarray:
 
 def window_feature(windows: Windows, feature: str) -> np.ndarray:
     """Per window, the mean of what the sampler balances: planar speed, vx, or gait speed
-    |(vx, vy, r ωz)| (runlab.models.stability.gait_speed). Planar speed files turning in place
+    |(vx, vy, r ωz)| (runlab.models.gait_speed). Planar speed files turning in place
     with standing, so the flattened histogram draws it at a quarter of its share of the data;
     gait speed gives it the weight of walking as fast as its feet move."""
     if feature not in SAMPLER_FEATURES:
         raise ValueError(f"train.sampler.feature must be one of {SAMPLER_FEATURES}: {feature!r}")
-    from runlab.models.stability import gait_speed
-
     rows = windows.starts[:, None] + np.arange(windows.length)[None, :]
     cmd = windows.command[rows].astype(np.float64)
     if feature == "vx":
