@@ -152,14 +152,16 @@ def test_gait_speed_sampler_draws_turning_in_place_as_a_gait_not_as_standing():
         window_feature(w, "yaw")
 
 
-def test_the_baseline_may_train_for_its_own_epoch_count():
-    cfg = load_cmg_config("cmg.toml", [*TINY, "baseline.epochs=3"])
+def test_the_baseline_may_stop_at_its_own_epoch_cap():
+    cfg = load_cmg_config("cmg.toml", [*TINY, "train.epochs=5", "baseline.max_epochs=3"])
     assert train_config_for("baseline", cfg).epochs == 3
-    assert train_config_for("cmg", cfg).epochs == cfg.train.epochs
-    shared = load_cmg_config("cmg.toml", [*TINY, "baseline.epochs=0"])
-    assert train_config_for("baseline", shared) == shared.train
-    with pytest.raises(ConfigError, match="epochs"):
-        load_cmg_config("cmg.toml", ["baseline.epochs=-1"])
+    assert train_config_for("cmg", cfg).epochs == 5
+    quick = load_cmg_config("cmg.toml", [*TINY, "train.epochs=2", "baseline.max_epochs=3"])
+    assert train_config_for("baseline", quick).epochs == 2  # a quick run shortens both
+    uncapped = load_cmg_config("cmg.toml", [*TINY, "baseline.max_epochs=0"])
+    assert train_config_for("baseline", uncapped) == uncapped.train
+    with pytest.raises(ConfigError, match="max_epochs"):
+        load_cmg_config("cmg.toml", ["baseline.max_epochs=-1"])
     with pytest.raises(ConfigError, match="feature"):
         load_cmg_config("cmg.toml", ["train.sampler.feature=yaw"])
 

@@ -54,7 +54,7 @@ class BaselineConfig:
     beta: float = 0.2  # KL weight
     residual: bool = False
     joint_range: bool = False  # as CMGModelConfig.joint_range
-    epochs: int = 0  # 0: train.epochs; else the baseline's own count (see train_config_for)
+    max_epochs: int = 0  # 0: train.epochs; else the baseline stops here (see train_config_for)
 
 
 @dataclass(frozen=True)
@@ -214,8 +214,8 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         models=models,
         fps=float(raw.get("fps", 50.0)),
     )
-    if cfg.baseline.epochs < 0:
-        raise ConfigError(f"{where} [baseline] epochs must be >= 0 (0: train.epochs)")
+    if cfg.baseline.max_epochs < 0:
+        raise ConfigError(f"{where} [baseline] max_epochs must be >= 0 (0: train.epochs)")
     if cfg.train.sampler.feature not in SAMPLER_FEATURES:
         raise ConfigError(
             f"{where} [train.sampler] feature must be one of {SAMPLER_FEATURES}, "

@@ -140,11 +140,14 @@ def window_sampler(windows: Windows, tc: TrainConfig, seed: int):
 
 
 def train_config_for(kind: str, cfg: CMGConfig) -> TrainConfig:
-    """The training settings of one generator kind: the baseline may stop at its own epoch count
-    (the CVAE's FD_frame got worse from 48 to 72 epochs while the CMG's improved); the rest is
-    shared so that the comparison is between models, not recipes."""
-    epochs = cfg.baseline.epochs if kind == "baseline" else 0
-    return dataclasses.replace(cfg.train, epochs=epochs) if epochs > 0 else cfg.train
+    """The training settings of one generator kind. The baseline may stop earlier, at
+    ``baseline.max_epochs`` (the CVAE's FD_frame got worse from 48 to 72 epochs while the CMG's
+    improved); a shorter ``train.epochs`` (a quick run) shortens both. The rest is shared, so the
+    comparison is between models, not recipes."""
+    cap = cfg.baseline.max_epochs if kind == "baseline" else 0
+    if cap <= 0 or cap >= cfg.train.epochs:
+        return cfg.train
+    return dataclasses.replace(cfg.train, epochs=cap)
 
 
 @dataclass
