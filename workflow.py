@@ -17,7 +17,9 @@ from doit.cmd_base import ModuleTaskLoader
 from doit.doit_cmd import DoitMain
 from doit.tools import config_changed
 from rich.console import Console
+from rich.markup import escape
 
+from runlab.config import ConfigError
 from runlab.paths import data_root
 from runlab.stage_registry import STAGES, get_stage
 from runlab.stages import Stage, StageContext, write_summary
@@ -54,7 +56,11 @@ def _task(stage: Stage, ctx: StageContext, ran: dict[str, bool]) -> dict[str, An
 
     def action() -> bool:
         ran[stage.name] = True
-        summary = stage.run(ctx)
+        try:
+            summary = stage.run(ctx)
+        except ConfigError as exc:  # a setting, not a bug: the message, not a traceback
+            console.print(f"[red]{stage.name}: configuration error: {escape(str(exc))}[/red]")
+            return False
         summary.setdefault("stage", stage.name)
         write_summary(ctx, stage.name, summary)
         return True

@@ -45,7 +45,8 @@ def test_fixtures_stage_writes_json_and_skips_when_up_to_date(tmp_path):
     assert json.loads((tmp_path / "again.json").read_text()) == summary
 
 
-def test_a_config_override_reruns_the_stage(tmp_path, small_data):
+def _one_second_source(tmp_path: Path, small_data: Path) -> tuple[Path, Path]:
+    """A source folder with one 1 s AMASS clip, and a data root that has the body models."""
     import numpy as np
 
     src = tmp_path / "src"
@@ -61,6 +62,11 @@ def test_a_config_override_reruns_the_stage(tmp_path, small_data):
     data = tmp_path / "data"
     data.mkdir()
     (data / "body_models").symlink_to(small_data / "body_models")
+    return src, data
+
+
+def test_a_config_override_reruns_the_stage(tmp_path, small_data):
+    src, data = _one_second_source(tmp_path, small_data)
     args = ("retarget", "--source", str(src))
     first = _workflow(*args, "--set", "ik.posture_cost=0.02", data=data)
     assert first.returncode == 0, first.stderr
@@ -75,6 +81,17 @@ def test_a_config_override_reruns_the_stage(tmp_path, small_data):
 def test_a_failing_stage_exits_non_zero(tmp_path):
     out = _workflow("retarget", "--source", str(tmp_path / "missing"), data=tmp_path)
     assert out.returncode != 0
+
+
+def test_a_bad_setting_is_one_clear_message_not_a_traceback(tmp_path, small_data):
+    src, data = _one_second_source(tmp_path, small_data)
+    costs = 'ik.posture_joint_costs={"*_typo*": 1.0}'
+    out = _workflow("retarget", "--source", str(src), "--set", costs, data=data)
+    assert out.returncode != 0
+    text = " ".join((out.stdout + out.stderr).split())  # rich may wrap the line
+    assert "retarget: configuration error: [ik.posture_joint_costs] joint pattern" in text
+    assert "Traceback" not in text
+    assert not (data / "store").exists() or not any((data / "store").rglob("*.parquet"))
 
 
 def test_resume_does_not_change_a_stages_up_to_date_signature(tmp_path):
