@@ -42,19 +42,21 @@ def export_policy(
 
 def check_policy_onnx(policy, path: Path, steps: int = 20, seed: int = 0) -> float:
     """Largest |onnx − torch| action difference over a short sequence of random observations,
-    carrying the recurrent state on both sides."""
+    carrying the recurrent state (LSTM h and c, GRU h; none for an MLP) on both sides."""
     import onnxruntime as ort
 
     sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     onnx_model = policy.as_onnx().eval()
-    h, c = (t.numpy() for t in onnx_model.get_dummy_inputs()[1:])
+    names = list(onnx_model.input_names)
+    state_t = list(onnx_model.get_dummy_inputs()[1:])
+    state = [t.numpy() for t in state_t]
     rng = np.random.default_rng(seed)
     worst = 0.0
-    ht, ct = torch.as_tensor(h), torch.as_tensor(c)
     for _ in range(steps):
         obs = rng.standard_normal((1, onnx_model.input_size)).astype(np.float32)
-        a, h, c = sess.run(None, {"obs": obs, "h_in": h, "c_in": c})
+        a, *state = sess.run(None, {names[0]: obs, **dict(zip(names[1:], state, strict=True))})
         with torch.inference_mode():
-            at, ht, ct = onnx_model(torch.as_tensor(obs), ht, ct)
+            out = onnx_model(torch.as_tensor(obs), *state_t)
+        at, *state_t = out if isinstance(out, tuple) else (out,)
         worst = max(worst, float(np.abs(a - at.numpy()).max()))
     return worst
