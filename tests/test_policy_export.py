@@ -8,6 +8,7 @@ from rsl_rl.models import MLPModel, RNNModel
 from tensordict import TensorDict
 
 from runlab.policy.export import check_policy_onnx
+from runlab.policy.player import OnnxPolicy
 
 DIST = {"class_name": "GaussianDistribution", "init_std": 0.3, "std_type": "scalar"}
 
@@ -44,3 +45,22 @@ def test_onnx_policy_matches_torch_and_another_model_does_not(tmp_path, kind):
         for p in other.parameters():
             p.add_(0.5)
     assert check_policy_onnx(other, path, steps=5) > 1e-3
+
+
+@pytest.mark.parametrize("kind", ["lstm", "mlp"])
+def test_player_policy_carries_the_state_the_file_declares(tmp_path, kind):
+    model = _actor(kind)
+    path = tmp_path / "policy.onnx"
+    _export(model, path)
+    player = OnnxPolicy(path)
+    onnx_model = model.as_onnx().eval()
+    state = list(onnx_model.get_dummy_inputs()[1:])
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(4):
+        obs = torch.randn(1, 10, generator=gen)
+        with torch.inference_mode():
+            out = onnx_model(obs, *state)
+        expected, *state = out if isinstance(out, tuple) else (out,)
+        torch.testing.assert_close(
+            torch.as_tensor(player(obs[0].numpy())), expected[0], atol=1e-5, rtol=0
+        )

@@ -44,18 +44,20 @@ class PlayerResult:
 
 
 class OnnxPolicy:
+    """An exported rsl_rl actor; its recurrent state (LSTM h and c, GRU h, none for an MLP) is
+    whatever the file declares after ``obs``, fed back from the matching outputs."""
+
     def __init__(self, path: Path):
         import onnxruntime as ort
 
         self.sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-        shapes = {i.name: i.shape for i in self.sess.get_inputs()}
-        self.h = np.zeros(shapes["h_in"], np.float32)
-        self.c = np.zeros(shapes["c_in"], np.float32)
+        inputs = self.sess.get_inputs()
+        self.obs_name = inputs[0].name
+        self.state = {i.name: np.zeros(i.shape, np.float32) for i in inputs[1:]}
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        a, self.h, self.c = self.sess.run(
-            None, {"obs": obs[None].astype(np.float32), "h_in": self.h, "c_in": self.c}
-        )
+        a, *state = self.sess.run(None, {self.obs_name: obs[None].astype(np.float32), **self.state})
+        self.state = dict(zip(self.state, state, strict=True))
         return a[0]
 
 
