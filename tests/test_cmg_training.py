@@ -166,19 +166,23 @@ def test_the_baseline_may_stop_at_its_own_epoch_cap():
         load_cmg_config("cmg.toml", ["train.sampler.feature=yaw"])
 
 
-def _trainer(tmp_path, name):
-    cfg = load_cmg_config("cmg.toml", TINY)
+LONG = ["train.long_rollout.every=2", "train.long_rollout.steps=6", "train.long_rollout.tail=4"]
+
+
+def _trainer(tmp_path, name, extra=()):
+    cfg = load_cmg_config("cmg.toml", [*TINY, *extra])
     names = load_g1().joint_names  # the trainer bounds the generator to the G1's joint range
     split = split_clips(synthetic_clips(12, duration=4.0, joint_names=names), seed=0)
     return Trainer("cmg", cfg, split, 0, tmp_path / name, progress=False)
 
 
-def test_resume_reproduces_the_uninterrupted_run(tmp_path):
-    straight = _trainer(tmp_path, "straight")
+@pytest.mark.parametrize("extra", [(), LONG], ids=["plain", "long_rollout"])
+def test_resume_reproduces_the_uninterrupted_run(tmp_path, extra):
+    straight = _trainer(tmp_path, "straight", extra)
     straight.fit()
-    interrupted = _trainer(tmp_path, "resumed")
+    interrupted = _trainer(tmp_path, "resumed", extra)
     interrupted.fit(stop_after=1)
-    resumed = _trainer(tmp_path, "resumed")  # a fresh process: everything from last.pt
+    resumed = _trainer(tmp_path, "resumed", extra)  # a fresh process: everything from last.pt
     result = resumed.fit(resume=True)
     assert result.resumed_from == 1
     for (name, a), (_, b) in zip(
@@ -186,6 +190,7 @@ def test_resume_reproduces_the_uninterrupted_run(tmp_path):
     ):
         assert torch.equal(a, b), name
     assert straight.history == resumed.history
+    assert ("train_long" in straight.history[-1]) == bool(extra)  # the loss ran, and is logged
     assert (
         straight.optimizer.state_dict()["state"][0]["step"]
         == resumed.optimizer.state_dict()["state"][0]["step"]

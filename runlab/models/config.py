@@ -78,6 +78,18 @@ class SamplerConfig:
 
 
 @dataclass(frozen=True)
+class LongRolloutConfig:
+    """An extra loss on long free rollouts (runlab.models.long_rollout); off when every = 0."""
+
+    every: int = 0  # one long batch every this many iterations (0: off)
+    steps: int = 150  # free-rollout length (frames)
+    batch: int = 16
+    tail: int = 75  # the statistics compare the last this many frames
+    weight: float = 1.0  # times the epoch's student probability
+    detach_every: int = 0  # truncated back-propagation through segments this long (0: whole)
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     epochs: int = 12
     iterations_per_epoch: int = 60
@@ -93,6 +105,7 @@ class TrainConfig:
     threads: int = 2
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    long_rollout: LongRolloutConfig = field(default_factory=LongRolloutConfig)
 
 
 @dataclass(frozen=True)
@@ -220,6 +233,12 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         raise ConfigError(
             f"{where} [train.sampler] feature must be one of {SAMPLER_FEATURES}, "
             f"not {cfg.train.sampler.feature!r}"
+        )
+    lr = cfg.train.long_rollout
+    if lr.every < 0 or lr.detach_every < 0 or (lr.every and not 1 <= lr.tail <= lr.steps):
+        raise ConfigError(
+            f"{where} [train.long_rollout] needs every >= 0 and 1 <= tail <= steps "
+            f"(every={lr.every}, tail={lr.tail}, steps={lr.steps})"
         )
     return cfg
 

@@ -27,6 +27,7 @@ from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, secti
 from runlab.models.data import Split, Windows, make_windows
 from runlab.models.gait_speed import gait_speed
 from runlab.models.joint_range import z_bounds
+from runlab.models.long_rollout import free_rollout, tail_statistics_loss
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 
@@ -192,6 +193,11 @@ class Trainer:
         self.val_m, self.val_c = self._val_batch()
         self.sampler = window_sampler(self.train_w, tc, seed)
         self.sampler_report = self.sampler.report(n_draws=50_000).as_dict()
+        self.long_w = self.long_m = self.long_c = self.long_sampler = None
+        if tc.long_rollout.every > 0:
+            self.long_w = make_windows(split.train, tc.long_rollout.steps + 1)
+            self.long_m, self.long_c = self._scaled(self.long_w)
+            self.long_sampler = window_sampler(self.long_w, tc, seed + 1000)
         torch.manual_seed(seed)
         sizes = section_dict(cfg.model if kind == "cmg" else cfg.baseline)
         self.model = build_model(kind, sizes)
@@ -237,11 +243,27 @@ class Trainer:
             self.normalizer.command(torch.from_numpy(c)),
         )
 
-    def _batch(self, idx: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-        rows = torch.from_numpy(
-            self.train_w.starts[idx][:, None] + np.arange(self.train_w.length)[None, :]
+    def _batch(self, idx: np.ndarray, long: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        w, m, c = (
+            (self.long_w, self.long_m, self.long_c)
+            if long
+            else (self.train_w, self.train_m, self.train_c)
         )
-        return self.train_m[rows], self.train_c[rows]
+        rows = torch.from_numpy(w.starts[idx][:, None] + np.arange(w.length)[None, :])
+        return m[rows], c[rows]
+
+    def _long_loss(self, idx: np.ndarray) -> torch.Tensor:
+        """Tail statistics of a free rollout from a data frame under the data's commands."""
+        m, c = self._batch(idx, long=True)
+        gen = free_rollout(
+            self.model,
+            m[:, 0],
+            c[:, :-1],
+            noise=self.train_cfg.input_noise,
+            generator=self.generator,
+            detach_every=self.train_cfg.long_rollout.detach_every,
+        )
+        return tail_statistics_loss(gen, m[:, 1:], self.train_cfg.long_rollout.tail)
 
     # --- state -------------------------------------------------------------------------------
 
@@ -317,6 +339,13 @@ class Trainer:
         losses, auxes = [], []
         # The sampler's draws are a function of (seed, epoch) only: resuming needs no RNG state.
         draws = self.sampler.indices(self.epoch, tc.iterations_per_epoch * tc.batch_size)
+        lc = tc.long_rollout
+        long_draws = (
+            self.long_sampler.indices(self.epoch, tc.iterations_per_epoch * lc.batch)
+            if self.long_sampler is not None and p > 0
+            else None
+        )
+        longs: list[float] = []
         for it in range(tc.iterations_per_epoch):
             m, c = self._batch(draws[it * tc.batch_size : (it + 1) * tc.batch_size])
             mse, aux = rollout_loss(
@@ -329,6 +358,10 @@ class Trainer:
                 detach_feedback=tc.schedule.detach_feedback,
             )
             loss = mse + aux
+            if long_draws is not None and it % lc.every == 0:
+                stat = self._long_loss(long_draws[it * lc.batch : (it + 1) * lc.batch])
+                loss = loss + lc.weight * p * stat
+                longs.append(stat.item())
             self.optimizer.zero_grad(set_to_none=True)
             loss.backward()
             nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip)
@@ -339,7 +372,9 @@ class Trainer:
             if bar is not None:
                 bar.update(task, advance=1, description=f"loss {losses[-1]:.4f}")
         self.model.eval()
+        long_row = {"train_long": float(np.mean(longs))} if longs else {}
         return {
+            **long_row,
             "train_mse": float(np.mean(losses)),
             "train_aux": float(np.mean(auxes)),
             "student_prob": p,
@@ -393,6 +428,7 @@ class Trainer:
                         f"({row['phase']}, p_student={row['student_prob']:.2f}) "
                         f"lr {row['lr']:.2e} train {row['train_mse']:.4f} "
                         f"val teacher {row['val_teacher']:.4f} rollout {row['val_rollout']:.4f}"
+                        + (f" long {row['train_long']:.4f}" if "train_long" in row else "")
                     )
         writer.close()
         self.export_generator(self.out_dir / "generator_last.pt", self.epoch)
