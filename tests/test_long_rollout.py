@@ -68,3 +68,20 @@ def test_tail_statistics_are_phase_free_and_see_drift_and_decay():
 def test_config_rejects_a_tail_longer_than_the_rollout():
     with pytest.raises(ConfigError, match="long_rollout"):
         load_cmg_config("cmg.toml", ["train.long_rollout.every=4", "train.long_rollout.tail=500"])
+    with pytest.raises(ConfigError, match="detach_every"):
+        load_cmg_config("cmg.toml", ["train.long_rollout.detach_every=-1"])
+
+
+def test_rollouts_longer_than_every_clip_name_the_setting(tmp_path):
+    from runlab.models.data import DataError, split_clips
+    from runlab.models.synthetic import synthetic_clips
+    from runlab.models.train_cmg import Trainer
+    from runlab.robot import load_g1
+
+    cfg = load_cmg_config(
+        "cmg.toml",
+        ["model.hidden=16", "train.long_rollout.every=2", "train.long_rollout.steps=400"],
+    )
+    split = split_clips(synthetic_clips(6, duration=4.0, joint_names=load_g1().joint_names))
+    with pytest.raises(DataError, match=r"train.long_rollout.steps = 400 .* 401 frames"):
+        Trainer("cmg", cfg, split, 0, tmp_path, progress=False)

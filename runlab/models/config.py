@@ -237,8 +237,9 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
     lr = cfg.train.long_rollout
     if lr.every < 0 or lr.detach_every < 0 or (lr.every and not 1 <= lr.tail <= lr.steps):
         raise ConfigError(
-            f"{where} [train.long_rollout] needs every >= 0 and 1 <= tail <= steps "
-            f"(every={lr.every}, tail={lr.tail}, steps={lr.steps})"
+            f"{where} [train.long_rollout] needs every >= 0, detach_every >= 0 and "
+            f"1 <= tail <= steps (every={lr.every}, detach_every={lr.detach_every}, "
+            f"tail={lr.tail}, steps={lr.steps})"
         )
     return cfg
 

@@ -24,7 +24,7 @@ from torch import nn
 
 from runlab.models.checkpoint import Generator, build_model
 from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, section_dict
-from runlab.models.data import Split, Windows, make_windows
+from runlab.models.data import DataError, Split, Windows, make_windows
 from runlab.models.gait_speed import gait_speed
 from runlab.models.joint_range import z_bounds
 from runlab.models.long_rollout import free_rollout, tail_statistics_loss
@@ -195,7 +195,13 @@ class Trainer:
         self.sampler_report = self.sampler.report(n_draws=50_000).as_dict()
         self.long_w = self.long_m = self.long_c = self.long_sampler = None
         if tc.long_rollout.every > 0:
-            self.long_w = make_windows(split.train, tc.long_rollout.steps + 1)
+            try:
+                self.long_w = make_windows(split.train, tc.long_rollout.steps + 1)
+            except DataError as exc:
+                raise DataError(
+                    f"train.long_rollout.steps = {tc.long_rollout.steps} needs training clips of "
+                    f"{tc.long_rollout.steps + 1} frames: {exc} (shorten it or set every = 0)"
+                ) from exc
             self.long_m, self.long_c = self._scaled(self.long_w)
             self.long_sampler = window_sampler(self.long_w, tc, seed + 1000)
         torch.manual_seed(seed)
