@@ -49,7 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _task(stage: Stage, ctx: StageContext, ran: dict[str, bool]) -> dict[str, Any]:
+def _task(
+    stage: Stage, ctx: StageContext, ran: dict[str, bool], force: bool = False
+) -> dict[str, Any]:
     # Options that do not change what a stage makes: where its summary goes, forcing a run, and
     # resuming (an exact resume ends where an uninterrupted run does).
     options = {k: v for k, v in ctx.options.items() if k not in ("json", "force", "resume")}
@@ -71,6 +73,7 @@ def _task(stage: Stage, ctx: StageContext, ran: dict[str, bool]) -> dict[str, An
         "file_dep": stage.dependency_files(ctx),
         "targets": [str(ctx.summary_path(stage.name))],
         "uptodate": [
+            *([False] if force else []),
             config_changed({"options": options, "data": str(ctx.data_root)}),
             *(_file_unchanged(path) for path in stage.optional_inputs(ctx)),
         ],
@@ -102,14 +105,15 @@ def _run(stage: Stage, ctx: StageContext, force: bool) -> int:
     for other in STAGES:
         defaults = {o.flag.lstrip("-").replace("-", "_"): o.default for o in other.options}
         other_ctx = ctx if other.name == stage.name else StageContext(ctx.data_root, defaults)
-        tasks[f"task_{other.name.replace('-', '_')}"] = lambda s=other, c=other_ctx: _task(
-            s, c, ran
+        forced = force and other.name == stage.name
+        tasks[f"task_{other.name.replace('-', '_')}"] = lambda s=other, c=other_ctx, f=forced: (
+            _task(s, c, ran, f)
         )
     ctx.data_root.mkdir(parents=True, exist_ok=True)
     db = ctx.data_root / ".doit.db"
     loader = ModuleTaskLoader(tasks)
     args = ["run", "--db-file", str(db), "--backend", "json"]
-    if force:
+    if force and stage.name == "all":  # `all --force` reruns the chain; any other stage only itself
         args.append("--always-execute")
     rc = DoitMain(loader, config_filenames=()).run([*args, stage.name])
     if rc != 0:

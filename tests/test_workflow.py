@@ -78,6 +78,35 @@ def test_a_config_override_reruns_the_stage(tmp_path, small_data):
     assert json.loads((tmp_path / "o.json").read_text())["counts"]["retargeted"] == 1
 
 
+def _load_workflow():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("runlab_workflow", REPO / "workflow.py")
+    workflow = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(workflow)
+    return workflow
+
+
+def test_force_reruns_the_named_stage_but_not_the_ones_it_depends_on(tmp_path, monkeypatch):
+    from runlab.stages import Stage, StageContext
+
+    workflow = _load_workflow()
+    runs: list[str] = []
+
+    def counting(name: str):
+        return lambda ctx: runs.append(name) or {"made": name}
+
+    upstream = Stage("upstream", "makes the input", counting("upstream"))
+    downstream = Stage("downstream", "reads it", counting("downstream"), requires=("upstream",))
+    monkeypatch.setattr(workflow, "STAGES", (upstream, downstream))
+    ctx = StageContext(tmp_path, {})
+    assert workflow._run(downstream, ctx, force=False) == 0
+    assert workflow._run(downstream, ctx, force=False) == 0  # both up to date
+    assert runs == ["upstream", "downstream"]
+    assert workflow._run(downstream, ctx, force=True) == 0
+    assert runs == ["upstream", "downstream", "downstream"]  # the dependency is not redone
+
+
 def test_a_failing_stage_exits_non_zero(tmp_path):
     out = _workflow("retarget", "--source", str(tmp_path / "missing"), data=tmp_path)
     assert out.returncode != 0
@@ -95,14 +124,10 @@ def test_a_bad_setting_is_one_clear_message_not_a_traceback(tmp_path, small_data
 
 
 def test_resume_does_not_change_a_stages_up_to_date_signature(tmp_path):
-    import importlib.util
-
     from runlab.stage_registry import STAGES
     from runlab.stages import StageContext
 
-    spec = importlib.util.spec_from_file_location("runlab_workflow", REPO / "workflow.py")
-    workflow = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(workflow)
+    workflow = _load_workflow()
     stage = next(s for s in STAGES if s.name == "train-cmg")
 
     def signature(**options):
