@@ -65,11 +65,31 @@ def test_tail_statistics_are_phase_free_and_see_drift_and_decay():
     assert 0.1 < dying < standing  # std shrinks: the closer to standing still, the larger
 
 
+def test_tolerance_ignores_small_differences_and_shrinks_large_ones():
+    data = _gait()
+    small = _gait(offset=0.1)  # within the dead zone: no loss, no gradient
+    assert tail_statistics_loss(small, data, 100, tolerance=0.2) == 0
+    assert tail_statistics_loss(_gait(offset=0.5), data, 100, tolerance=0.2) == pytest.approx(
+        0.09, rel=1e-3
+    )  # (0.5 - 0.2)^2
+    standing = torch.zeros_like(data)
+    assert (
+        0
+        < tail_statistics_loss(standing, data, 100, tolerance=0.2)
+        < tail_statistics_loss(standing, data, 100)
+    )  # a dead gait still costs
+    assert tail_statistics_loss(small, data, 100, tolerance=0.0) == tail_statistics_loss(
+        small, data, 100
+    )
+
+
 def test_config_rejects_a_tail_longer_than_the_rollout():
     with pytest.raises(ConfigError, match="long_rollout"):
         load_cmg_config("cmg.toml", ["train.long_rollout.every=4", "train.long_rollout.tail=500"])
     with pytest.raises(ConfigError, match="detach_every"):
         load_cmg_config("cmg.toml", ["train.long_rollout.detach_every=-1"])
+    with pytest.raises(ConfigError, match="tolerance"):
+        load_cmg_config("cmg.toml", ["train.long_rollout.tolerance=-0.1"])
 
 
 def test_rollouts_longer_than_every_clip_name_the_setting(tmp_path):

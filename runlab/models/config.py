@@ -87,6 +87,7 @@ class LongRolloutConfig:
     tail: int = 75  # the statistics compare the last this many frames
     weight: float = 1.0  # times the epoch's student probability
     detach_every: int = 0  # truncated back-propagation through segments this long (0: whole)
+    tolerance: float = 0.0  # dead zone on each statistic's difference, z units (0: none)
 
 
 @dataclass(frozen=True)
@@ -235,11 +236,16 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
             f"not {cfg.train.sampler.feature!r}"
         )
     lr = cfg.train.long_rollout
-    if lr.every < 0 or lr.detach_every < 0 or (lr.every and not 1 <= lr.tail <= lr.steps):
+    if (
+        lr.every < 0
+        or lr.detach_every < 0
+        or lr.tolerance < 0
+        or (lr.every and not 1 <= lr.tail <= lr.steps)
+    ):
         raise ConfigError(
-            f"{where} [train.long_rollout] needs every >= 0, detach_every >= 0 and "
-            f"1 <= tail <= steps (every={lr.every}, detach_every={lr.detach_every}, "
-            f"tail={lr.tail}, steps={lr.steps})"
+            f"{where} [train.long_rollout] needs every >= 0, detach_every >= 0, tolerance >= 0 "
+            f"and 1 <= tail <= steps (every={lr.every}, detach_every={lr.detach_every}, "
+            f"tolerance={lr.tolerance}, tail={lr.tail}, steps={lr.steps})"
         )
     return cfg
 

@@ -40,10 +40,22 @@ def free_rollout(
     return torch.stack(out, dim=1)
 
 
-def tail_statistics_loss(generated: torch.Tensor, data: torch.Tensor, tail: int) -> torch.Tensor:
+def tail_statistics_loss(
+    generated: torch.Tensor, data: torch.Tensor, tail: int, tolerance: float = 0.0
+) -> torch.Tensor:
     """Mean squared difference of per-feature mean and std over the last ``tail`` frames
-    (normalised units, (B, T, D) each)."""
+    (normalised units, (B, T, D) each), each difference first shrunk by ``tolerance``.
+
+    The dead zone is there because one clip's 1.5 s tail is a noisy target: a good generator's
+    statistics differ from it by a few tenths of a standard deviation through phase and
+    step-to-step variability alone, and pulling those differences to zero trades realism for
+    nothing. With a tolerance only the large differences a drift or a dying gait makes count.
+    """
     g, d = generated[:, -tail:], data[:, -tail:]
-    mean = torch.mean((g.mean(1) - d.mean(1)) ** 2)
-    std = torch.mean((g.std(1, unbiased=False) - d.std(1, unbiased=False)) ** 2)
-    return mean + std
+    mean = _dead_zone(g.mean(1) - d.mean(1), tolerance)
+    std = _dead_zone(g.std(1, unbiased=False) - d.std(1, unbiased=False), tolerance)
+    return torch.mean(mean**2) + torch.mean(std**2)
+
+
+def _dead_zone(x: torch.Tensor, tolerance: float) -> torch.Tensor:
+    return x if tolerance <= 0 else torch.relu(x.abs() - tolerance)

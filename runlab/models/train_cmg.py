@@ -269,7 +269,8 @@ class Trainer:
             generator=self.generator,
             detach_every=self.train_cfg.long_rollout.detach_every,
         )
-        return tail_statistics_loss(gen, m[:, 1:], self.train_cfg.long_rollout.tail)
+        lc = self.train_cfg.long_rollout
+        return tail_statistics_loss(gen, m[:, 1:], lc.tail, lc.tolerance)
 
     # --- state -------------------------------------------------------------------------------
 
