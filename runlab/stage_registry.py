@@ -31,6 +31,28 @@ def _source_files(ctx: StageContext) -> list[Path]:
     return sorted(p for p in root.rglob("*") if p.is_file())
 
 
+def _run_inputs(stage: str, option: str) -> Callable[[StageContext], list[Path]]:
+    """A stage reading a run of ``stage``: the given run's ``run.json`` (``--<option>``), else
+    the upstream stage's summary."""
+
+    def inputs(ctx: StageContext) -> list[Path]:
+        from runlab.paths import runs_dir
+
+        given = ctx.options.get(option)
+        if not given:
+            return [ctx.summary_path(stage)]
+        folder = Path(given) if Path(given).is_dir() else runs_dir(ctx.data_root, stage) / given
+        # A missing run is left to the stage, which names what it looked for.
+        return [folder / "run.json"] if (folder / "run.json").is_file() else []
+
+    return inputs
+
+
+def _unless_given(stage: str, option: str) -> Callable[[StageContext], tuple[str, ...]]:
+    """A given run is read as it is; only the default one needs ``stage`` to be up to date."""
+    return lambda ctx: () if ctx.options.get(option) else (stage,)
+
+
 _SIM_MODULES = (
     "actuators", "commands", "config", "curriculum", "env", "frames", "gait_start", "model",
     "observations",
@@ -242,7 +264,8 @@ STAGES: tuple[Stage, ...] = (
             ),
             Option("--seeds", "comma-separated seeds to evaluate (default: all trained)"),
         ),
-        inputs=lambda ctx: [ctx.summary_path("train-cmg")],
+        inputs=_run_inputs("train-cmg", "run"),
+        needs=_unless_given("train-cmg", "run"),
         render=_lazy("runlab.models.eval_cmg_stage:render"),
     ),
     Stage(
@@ -280,7 +303,8 @@ STAGES: tuple[Stage, ...] = (
                 "store_true",
             ),
         ),
-        inputs=lambda ctx: [ctx.summary_path("train-cmg")],
+        inputs=_run_inputs("train-cmg", "cmg_run"),
+        needs=_unless_given("train-cmg", "cmg_run"),
         render=_lazy("runlab.policy.train_stage:render"),
     ),
     Stage(
@@ -307,7 +331,8 @@ STAGES: tuple[Stage, ...] = (
                 "append",
             ),
         ),
-        inputs=lambda ctx: [ctx.summary_path("train-policy")],
+        inputs=_run_inputs("train-policy", "run"),
+        needs=_unless_given("train-policy", "run"),
         render=_lazy("runlab.policy.eval_stage:render"),
     ),
     Stage(

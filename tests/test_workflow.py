@@ -137,3 +137,26 @@ def test_resume_does_not_change_a_stages_up_to_date_signature(tmp_path):
     plain = signature(resume=False, seeds=None)
     assert signature(resume=True, seeds=None) == plain  # an exact resume makes the same outputs
     assert signature(resume=False, seeds="0") != plain  # a real option still counts
+
+
+def test_a_given_upstream_run_is_read_as_it_is(tmp_path):
+    from runlab.stage_registry import get_stage
+    from runlab.stages import StageContext
+
+    run = tmp_path / "runs" / "train-cmg" / "probe"
+    run.mkdir(parents=True)
+    (run / "run.json").write_text("{}")
+    for name, option, upstream in (
+        ("eval-cmg", "run", "train-cmg"),
+        ("train-policy", "cmg_run", "train-cmg"),
+        ("eval-policy", "run", "train-policy"),
+    ):
+        stage = get_stage(name)
+        default = StageContext(tmp_path, {})
+        assert stage.required(default) == (upstream,)  # the default run must be up to date
+        assert stage.inputs(default) == [default.summary_path(upstream)]
+        given = StageContext(tmp_path, {option: str(run)})
+        assert stage.required(given) == ()  # a given run is not retrained first
+        assert stage.inputs(given) == [run / "run.json"]  # ... but a change to it reruns
+    by_name = StageContext(tmp_path, {"run": "probe"})
+    assert get_stage("eval-cmg").inputs(by_name) == [run / "run.json"]
