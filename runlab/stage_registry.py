@@ -195,6 +195,9 @@ STAGES: tuple[Stage, ...] = (
                 "checkpoint",
                 "export",
                 "gait_speed",
+                "joint_range",
+                "long_rollout",
+                "ema",
                 "train_cmg_stage",
             )
         ),

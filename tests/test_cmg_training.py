@@ -176,7 +176,17 @@ def _trainer(tmp_path, name, extra=()):
     return Trainer("cmg", cfg, split, 0, tmp_path / name, progress=False)
 
 
-@pytest.mark.parametrize("extra", [(), LONG], ids=["plain", "long_rollout"])
+EMA = ("train.ema_decay=0.9",)
+SELECT = (
+    "train.selection.seconds=8",
+    "train.selection.commands=8",
+    "train.selection.start_epoch=1",
+)
+
+
+@pytest.mark.parametrize(
+    "extra", [(), LONG, EMA, SELECT], ids=["plain", "long_rollout", "ema", "selection"]
+)
 def test_resume_reproduces_the_uninterrupted_run(tmp_path, extra):
     straight = _trainer(tmp_path, "straight", extra)
     straight.fit()
@@ -189,12 +199,50 @@ def test_resume_reproduces_the_uninterrupted_run(tmp_path, extra):
         straight.model.state_dict().items(), resumed.model.state_dict().items(), strict=True
     ):
         assert torch.equal(a, b), name
+    if straight.average is not None:  # the average resumes too, not from the raw weights
+        for (name, a), (_, b) in zip(
+            straight.evaluated.state_dict().items(),
+            resumed.evaluated.state_dict().items(),
+            strict=True,
+        ):
+            assert torch.equal(a, b), name
     assert straight.history == resumed.history
-    assert ("train_long" in straight.history[-1]) == bool(extra)  # the loss ran, and is logged
+    assert straight.best == resumed.best
+    assert ("train_long" in straight.history[-1]) == (extra is LONG)  # the loss ran, and is logged
     assert (
         straight.optimizer.state_dict()["state"][0]["step"]
         == resumed.optimizer.state_dict()["state"][0]["step"]
     )
+
+
+def test_weight_average_is_what_is_validated_and_exported(tmp_path):
+    from runlab.models.checkpoint import load_generator
+
+    trainer = _trainer(tmp_path, "ema", EMA)
+    trainer.fit()
+    raw, avg = trainer.model.state_dict(), trainer.evaluated.state_dict()
+    assert any(not torch.equal(raw[k], avg[k]) for k in raw)  # a different set of weights ...
+    assert all(raw[k].shape == avg[k].shape for k in raw)
+    exported = load_generator(trainer.out_dir / "generator_last.pt").model.state_dict()
+    for k in avg:  # ... and the one the generator file carries
+        assert torch.equal(exported[k], avg[k]), k
+    with pytest.raises(ConfigError, match="ema_decay"):
+        load_cmg_config("cmg.toml", ["train.ema_decay=1.0"])
+
+
+def test_weight_average_follows_the_weights_by_its_decay():
+    from runlab.models.ema import WeightAverage
+
+    model = torch.nn.Linear(2, 1)
+    average = WeightAverage(model, decay=0.5)
+    start = model.weight.detach().clone()
+    with torch.no_grad():
+        model.weight.add_(1.0)
+    average.update(model)  # warm-up: min(0.5, 2 / 11) keeps 2/11 of the old value
+    torch.testing.assert_close(average.model.weight, start + 9 / 11)
+    for _ in range(60):
+        average.update(model)
+    torch.testing.assert_close(average.model.weight, model.weight)  # converges to fixed weights
 
 
 def test_generator_checkpoint_loads_weights_only(tmp_path):

@@ -91,6 +91,17 @@ class LongRolloutConfig:
 
 
 @dataclass(frozen=True)
+class SelectionConfig:
+    """Checkpoint selection by long rollouts from standing (runlab.models.selection); off when
+    seconds = 0."""
+
+    seconds: float = 0.0  # rollout length (0: select by validation loss alone)
+    commands: int = 64  # validation commands, drawn from the command box
+    seed: int = 0
+    start_epoch: int = 0  # epochs before this one are not candidates (0: every epoch)
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     epochs: int = 12
     iterations_per_epoch: int = 60
@@ -102,11 +113,13 @@ class TrainConfig:
     weight_decay: float = 1e-5
     grad_clip: float = 1.0
     input_noise: float = 0.02  # Gaussian std on the motion input, z units
+    ema_decay: float = 0.0  # validate and export a moving average of the weights (0: off)
     val_windows: int = 512
     threads: int = 2
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     long_rollout: LongRolloutConfig = field(default_factory=LongRolloutConfig)
+    selection: SelectionConfig = field(default_factory=SelectionConfig)
 
 
 @dataclass(frozen=True)
@@ -234,6 +247,19 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         raise ConfigError(
             f"{where} [train.sampler] feature must be one of {SAMPLER_FEATURES}, "
             f"not {cfg.train.sampler.feature!r}"
+        )
+    if not 0.0 <= cfg.train.ema_decay < 1.0:
+        raise ConfigError(f"{where} [train] ema_decay must be in [0, 1), got {cfg.train.ema_decay}")
+    sel = cfg.train.selection
+    if sel.seconds < 0 or sel.commands < 1 or sel.start_epoch < 0:
+        raise ConfigError(
+            f"{where} [train.selection] needs seconds >= 0, commands >= 1 and start_epoch >= 0 "
+            f"(seconds={sel.seconds}, commands={sel.commands}, start_epoch={sel.start_epoch})"
+        )
+    if 0 < sel.seconds <= 5.0 + cfg.eval.freeze_window_s:
+        raise ConfigError(
+            f"{where} [train.selection] seconds = {sel.seconds} leaves no window to judge a "
+            f"freeze in (the first 5 s settle, then {cfg.eval.freeze_window_s} s windows)"
         )
     lr = cfg.train.long_rollout
     if (

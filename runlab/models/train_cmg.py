@@ -25,11 +25,13 @@ from torch import nn
 from runlab.models.checkpoint import Generator, build_model
 from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, section_dict
 from runlab.models.data import DataError, Split, Windows, make_windows
+from runlab.models.ema import WeightAverage
 from runlab.models.gait_speed import gait_speed
 from runlab.models.joint_range import z_bounds
 from runlab.models.long_rollout import free_rollout, tail_statistics_loss
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
+from runlab.models.selection import StabilityCheck
 
 console = Console()
 
@@ -215,10 +217,27 @@ class Trainer:
         self.scheduler = torch.optim.lr_scheduler.LambdaLR(
             self.optimizer, lambda s: lr_factor(s, tc)
         )
+        self.average = WeightAverage(self.model, tc.ema_decay) if tc.ema_decay > 0 else None
         self.generator = torch.Generator().manual_seed(seed + 2)
         self.epoch = 0  # next epoch to run
         self.history: list[dict[str, Any]] = []
-        self.best = (float("inf"), -1)
+        # (val_rollout, epoch, unstable validation rollouts): fewest unstable, then lowest loss
+        self.best = (float("inf"), -1, float("inf"))
+        self.stability = (
+            StabilityCheck.build(split.train, cfg, *self._joint_range_rad())
+            if tc.selection.seconds > 0
+            else None
+        )
+
+    def _joint_range_rad(self) -> tuple[np.ndarray, np.ndarray]:
+        """The G1's joint range for the data's joints (unbounded for another robot's data)."""
+        from runlab.robot import load_g1
+
+        g1 = load_g1()
+        if tuple(self.joint_names) != tuple(g1.joint_names):
+            inf = np.full(len(self.joint_names), np.inf)
+            return -inf, inf
+        return np.asarray(g1.lower), np.asarray(g1.upper)
 
     def _joint_range_z(self) -> tuple[torch.Tensor, torch.Tensor]:
         from runlab.robot import load_g1
@@ -285,6 +304,7 @@ class Trainer:
             "epoch": self.epoch,
             "history": json.dumps(self.history),
             "best": list(self.best),
+            **({"average": self.average.state_dict()} if self.average else {}),
             "kind": self.kind,
             "seed": self.seed,
             "config_hash": self.cfg.hash,
@@ -304,7 +324,10 @@ class Trainer:
         torch.set_rng_state(state["torch_rng"])
         self.epoch = int(state["epoch"])
         self.history = json.loads(state["history"])
-        self.best = (float(state["best"][0]), int(state["best"][1]))
+        best = [*state["best"], 0.0][:3]  # checkpoints made before selection hold two entries
+        self.best = (float(best[0]), int(best[1]), float(best[2]))
+        if self.average is not None:
+            self.average.load_state_dict(state["average"])
 
     @property
     def last_path(self) -> Path:
@@ -335,7 +358,12 @@ class Trainer:
             "joint_names": list(self.joint_names),
             "config_hash": self.cfg.hash,
         }
-        Generator(self.model, self.normalizer, self.standing, meta).save(path)
+        Generator(self.evaluated, self.normalizer, self.standing, meta).save(path)
+
+    @property
+    def evaluated(self) -> nn.Module:
+        """The weights validation scores and the exported generator carries."""
+        return self.average.model if self.average is not None else self.model
 
     # --- loop --------------------------------------------------------------------------------
 
@@ -374,6 +402,8 @@ class Trainer:
             nn.utils.clip_grad_norm_(self.model.parameters(), tc.grad_clip)
             self.optimizer.step()
             self.scheduler.step()
+            if self.average is not None:
+                self.average.update(self.model)
             losses.append(mse.item())
             auxes.append(aux.item())
             if bar is not None:
@@ -391,10 +421,27 @@ class Trainer:
 
     def validate(self) -> dict[str, float]:
         self.model.eval()
+        model = self.evaluated
         return {
-            "val_teacher": generated_rollout_mse(self.model, self.val_m, self.val_c, True),
-            "val_rollout": generated_rollout_mse(self.model, self.val_m, self.val_c, False),
+            "val_teacher": generated_rollout_mse(model, self.val_m, self.val_c, True),
+            "val_rollout": generated_rollout_mse(model, self.val_m, self.val_c, False),
         }
+
+    def _better(self, unstable: float | None, val: float) -> bool:
+        if unstable is None or not np.isfinite(val):
+            return False
+        return (unstable, val) < (self.best[2], self.best[0])
+
+    def _stability(self, row: dict[str, Any]) -> float | None:
+        """Diverged + frozen validation rollouts of this epoch (0 without selection), added to
+        ``row``; None when the epoch is not a candidate."""
+        if self.stability is None:
+            return 0.0
+        if row["epoch"] < self.train_cfg.selection.start_epoch:
+            return None
+        gen = Generator(self.evaluated, self.normalizer, self.standing, {})
+        row.update(self.stability(gen, seed=self.seed))
+        return row["val_diverged"] + row["val_frozen"]
 
     def fit(self, resume: bool = False, stop_after: int | None = None) -> TrainResult:
         """Train to ``cfg.train.epochs`` (or stop after epoch ``stop_after``, for tests)."""
@@ -418,14 +465,15 @@ class Trainer:
             while self.epoch < last:
                 task = bar.add_task("", total=tc.iterations_per_epoch, ep=self.epoch + 1)
                 row = {"epoch": self.epoch + 1, **self.train_epoch(bar, task), **self.validate()}
+                unstable = self._stability(row)
                 bar.remove_task(task)
                 self.history.append(row)
                 step = (self.epoch + 1) * tc.iterations_per_epoch
                 for key, value in row.items():
                     if isinstance(value, float):
                         writer.add_scalar(f"{self.kind}/{key}", value, step)
-                if row["val_rollout"] < self.best[0]:
-                    self.best = (row["val_rollout"], row["epoch"])
+                if self._better(unstable, row["val_rollout"]):
+                    self.best = (row["val_rollout"], row["epoch"], unstable)
                     self.export_generator(self.generator_path, row["epoch"])
                 self.epoch += 1
                 self.save_last()
@@ -436,6 +484,11 @@ class Trainer:
                         f"lr {row['lr']:.2e} train {row['train_mse']:.4f} "
                         f"val teacher {row['val_teacher']:.4f} rollout {row['val_rollout']:.4f}"
                         + (f" long {row['train_long']:.4f}" if "train_long" in row else "")
+                        + (
+                            f" unstable {row['val_diverged'] + row['val_frozen']:.0f}"
+                            if "val_frozen" in row
+                            else ""
+                        )
                     )
         writer.close()
         self.export_generator(self.out_dir / "generator_last.pt", self.epoch)

@@ -1,0 +1,69 @@
+"""Checkpoint selection that also asks whether long rollouts keep moving.
+
+The 24-step validation loss says nothing about what a first-order generator does after ten
+seconds, and the epochs of one run differ in that: one epoch's model keeps stepping under every
+command, the next settles into a still pose under one of them. So each candidate epoch is also
+rolled out from the data's standing frame under a fixed set of validation commands, and an epoch
+whose rollouts diverge or freeze (the eval's own rules, runlab.models.stability) loses to one whose
+rollouts do not, whatever their validation losses. The commands are drawn at random from the
+command box (each component zero a third of the time, so straight lines and turning in place are
+common), not taken from the evaluation grid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from runlab.models.checkpoint import Generator
+from runlab.models.config import CMGConfig
+from runlab.models.data import ClipArrays
+from runlab.models.rollout import rollout
+from runlab.models.stability import SpeedReference, diverged, frozen, speed_reference
+
+
+def validation_commands(count: int, low: np.ndarray, high: np.ndarray, seed: int) -> np.ndarray:
+    """(count, 3) commands uniform in the box, each component zero with probability 1/3."""
+    rng = np.random.default_rng(seed)
+    commands = rng.uniform(low, high, size=(count, 3))
+    commands[rng.random((count, 3)) < 1 / 3] = 0.0
+    return np.clip(commands, np.minimum(low, 0.0), np.maximum(high, 0.0))
+
+
+@dataclass(frozen=True)
+class StabilityCheck:
+    commands: np.ndarray  # (C, 3)
+    steps: int
+    speed: SpeedReference
+    lower: np.ndarray  # joint range, rad
+    upper: np.ndarray
+    cfg: CMGConfig
+
+    @classmethod
+    def build(
+        cls, train: ClipArrays, cfg: CMGConfig, lower: np.ndarray, upper: np.ndarray
+    ) -> StabilityCheck:
+        sc = cfg.train.selection
+        box = cfg.normalization
+        commands = validation_commands(
+            sc.commands, np.asarray(box.command_box_min), np.asarray(box.command_box_max), sc.seed
+        )
+        window = int(cfg.eval.freeze_window_s * cfg.fps)
+        speed = speed_reference(train, window)
+        return cls(commands, int(sc.seconds * cfg.fps), speed, lower, upper, cfg)
+
+    def __call__(self, gen: Generator, seed: int = 0) -> dict[str, float]:
+        """Rollouts from standing: how many diverge, and how many of the judged ones freeze."""
+        start = np.repeat(gen.standing.numpy()[None].astype(np.float64), len(self.commands), 0)
+        cmd = np.repeat(self.commands[:, None, :], self.steps, axis=1)
+        traj = rollout(gen, start, cmd, seed=seed)
+        norm = gen.normalizer
+        z = (traj - norm.mean.numpy()) / norm.std.numpy()
+        div = diverged(traj, z, self.lower, self.upper, self.cfg.eval)
+        frz, judged = frozen(traj, self.commands, self.speed, self.cfg.fps, self.cfg.eval)
+        return {
+            "val_diverged": float(div.sum()),
+            "val_frozen": float((frz & judged & ~div).sum()),
+            "val_judged": float(judged.sum()),
+        }
