@@ -15,7 +15,11 @@ from runlab.models.synthetic import synthetic_clips
 from runlab.models.train_cmg import Trainer
 from runlab.robot import load_g1
 
-SELECT = ("train.selection.seconds=8", "train.selection.commands=12")
+SELECT = (
+    "train.selection.seconds=8",
+    "train.selection.commands=12",
+    "train.selection.start_epoch=1",
+)
 
 
 def _trainer(tmp_path, extra=()):
@@ -39,7 +43,9 @@ def test_validation_commands_fill_the_box_with_straight_lines_and_turns():
 def test_the_check_sees_a_still_generator_freeze_and_a_runaway_one_diverge(tmp_path):
     from runlab.models.checkpoint import Generator
 
-    trainer = _trainer(tmp_path, ("train.selection.seconds=10", "train.selection.commands=40"))
+    trainer = _trainer(
+        tmp_path, (*SELECT, "train.selection.seconds=10", "train.selection.commands=40")
+    )
     gen = Generator(trainer.model, trainer.normalizer, trainer.standing, {})
     with torch.no_grad():  # every output the standing frame: the legs never move
         for p in trainer.model.parameters():
@@ -91,5 +97,7 @@ def test_without_selection_the_lowest_validation_loss_wins(tmp_path):
 def test_selection_settings_are_checked():
     with pytest.raises(ConfigError, match="leaves no window"):
         load_cmg_config("cmg.toml", ["train.selection.seconds=5"])
+    with pytest.raises(ConfigError, match="after the last epoch"):
+        load_cmg_config("cmg.toml", ["train.selection.seconds=20", "train.epochs=8"])
     with pytest.raises(ConfigError, match="commands >= 1"):
         load_cmg_config("cmg.toml", ["train.selection.commands=0"])

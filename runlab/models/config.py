@@ -256,6 +256,11 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
             f"{where} [train.selection] needs seconds >= 0, commands >= 1 and start_epoch >= 0 "
             f"(seconds={sel.seconds}, commands={sel.commands}, start_epoch={sel.start_epoch})"
         )
+    if sel.seconds > 0 and sel.start_epoch > cfg.train.epochs:
+        raise ConfigError(
+            f"{where} [train.selection] start_epoch = {sel.start_epoch} is after the last epoch "
+            f"({cfg.train.epochs}): no epoch would be a candidate"
+        )
     if 0 < sel.seconds <= 5.0 + cfg.eval.freeze_window_s:
         raise ConfigError(
             f"{where} [train.selection] seconds = {sel.seconds} leaves no window to judge a "
