@@ -22,7 +22,7 @@ from rich.markup import escape
 from runlab.config import ConfigError
 from runlab.paths import data_root
 from runlab.stage_registry import STAGES, get_stage
-from runlab.stages import Stage, StageContext, write_summary
+from runlab.stages import RunNotFound, Stage, StageContext, write_summary
 
 console = Console()
 
@@ -62,6 +62,9 @@ def _task(
             summary = stage.run(ctx)
         except ConfigError as exc:  # a setting, not a bug: the message, not a traceback
             console.print(f"[red]{stage.name}: configuration error: {escape(str(exc))}[/red]")
+            return False
+        except RunNotFound as exc:
+            console.print(f"[red]{stage.name}: {escape(str(exc))}[/red]")
             return False
         summary.setdefault("stage", stage.name)
         write_summary(ctx, stage.name, summary)

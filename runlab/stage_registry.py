@@ -36,14 +36,15 @@ def _run_inputs(stage: str, option: str) -> Callable[[StageContext], list[Path]]
     the upstream stage's summary."""
 
     def inputs(ctx: StageContext) -> list[Path]:
-        from runlab.paths import runs_dir
+        from runlab.stages import RunNotFound, find_stage_run
 
         given = ctx.options.get(option)
         if not given:
             return [ctx.summary_path(stage)]
-        folder = Path(given) if Path(given).is_dir() else runs_dir(ctx.data_root, stage) / given
-        # A missing run is left to the stage, which names what it looked for.
-        return [folder / "run.json"] if (folder / "run.json").is_file() else []
+        try:
+            return [find_stage_run(ctx, stage, given) / "run.json"]
+        except RunNotFound:  # the stage itself reports it, naming what it looked for
+            return []
 
     return inputs
 

@@ -65,6 +65,10 @@ class Stage:
         return sorted({str(p) for p in files} | {str(p) for p in self.inputs(ctx)})
 
 
+class RunNotFound(FileNotFoundError):
+    """An upstream run that is not there: a user's argument, reported without a traceback."""
+
+
 def find_stage_run(ctx: StageContext, stage: str, given: str | None) -> Path:
     """A run folder of ``stage``: ``given`` (a folder, or a run name under the stage's runs),
     else the ``run_dir`` of the stage's last summary; it must hold a ``run.json``."""
@@ -75,12 +79,12 @@ def find_stage_run(ctx: StageContext, stage: str, given: str | None) -> Path:
     else:
         summary = ctx.summary_path(stage)
         if not summary.is_file():
-            raise FileNotFoundError(
+            raise RunNotFound(
                 f"no {stage} summary at {summary}: run `python workflow.py {stage}` or pass --run"
             )
         path = Path(json.loads(summary.read_text())["run_dir"])
     if not (path / "run.json").is_file():
-        raise FileNotFoundError(f"{path} is not a {stage} run (no run.json)")
+        raise RunNotFound(f"{path} is not a {stage} run (no run.json)")
     return path
 
 

@@ -160,3 +160,12 @@ def test_a_given_upstream_run_is_read_as_it_is(tmp_path):
         assert stage.inputs(given) == [run / "run.json"]  # ... but a change to it reruns
     by_name = StageContext(tmp_path, {"run": "probe"})
     assert get_stage("eval-cmg").inputs(by_name) == [run / "run.json"]
+
+
+def test_a_missing_run_is_one_clear_message_not_a_traceback(tmp_path):
+    out = _workflow("eval-cmg", "--run", "no_such_run", data=tmp_path)
+    assert out.returncode != 0
+    text = " ".join((out.stdout + out.stderr).split())
+    assert "eval-cmg:" in text and "no_such_run is not a train-cmg run (no run.json)" in text
+    assert "Traceback" not in text
+    assert not (tmp_path / "runs" / "train-cmg").exists()  # nothing was trained first
