@@ -229,28 +229,33 @@ class Trainer:
             else None
         )
 
-    def _joint_range_rad(self) -> tuple[np.ndarray, np.ndarray]:
-        """The G1's joint range for the data's joints (unbounded for another robot's data)."""
+    def _g1_range(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The G1's joint range (rad), or None when the data is not in the G1's joint order."""
         from runlab.robot import load_g1
 
         g1 = load_g1()
         if tuple(self.joint_names) != tuple(g1.joint_names):
-            inf = np.full(len(self.joint_names), np.inf)
-            return -inf, inf
+            return None
         return np.asarray(g1.lower), np.asarray(g1.upper)
 
-    def _joint_range_z(self) -> tuple[torch.Tensor, torch.Tensor]:
-        from runlab.robot import load_g1
+    def _joint_range_rad(self) -> tuple[np.ndarray, np.ndarray]:
+        """For the stability check: unbounded for another robot's data."""
+        found = self._g1_range()
+        if found is None:
+            inf = np.full(len(self.joint_names), np.inf)
+            return -inf, inf
+        return found
 
-        g1 = load_g1()
-        if tuple(self.joint_names) != tuple(g1.joint_names):
+    def _joint_range_z(self) -> tuple[torch.Tensor, torch.Tensor]:
+        found = self._g1_range()
+        if found is None:
             raise ValueError(
                 f"model.joint_range needs the G1's joint order; the data has {self.joint_names[:3]}"
                 "... (set model.joint_range = false for data of another robot)"
             )
         n = self.normalizer
-        lower = torch.as_tensor(g1.lower, dtype=torch.float32)
-        upper = torch.as_tensor(g1.upper, dtype=torch.float32)
+        lower = torch.as_tensor(found[0], dtype=torch.float32)
+        upper = torch.as_tensor(found[1], dtype=torch.float32)
         return z_bounds(lower, upper, n.mean.float(), n.std.float())
 
     def _scaled(self, w: Windows) -> tuple[torch.Tensor, torch.Tensor]:
