@@ -199,6 +199,11 @@ STAGES: tuple[Stage, ...] = (
                 "joint_range",
                 "long_rollout",
                 "ema",
+                "selection",
+                "realism",
+                "stability",
+                "rollout",
+                "metrics",
                 "train_cmg_stage",
             )
         ),
@@ -238,6 +243,7 @@ STAGES: tuple[Stage, ...] = (
             f"runlab/models/{m}.py"
             for m in (
                 "eval_cmg",
+                "realism",
                 "metrics",
                 "gait_metrics",
                 "stance",

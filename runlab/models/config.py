@@ -66,6 +66,8 @@ class ScheduleConfig:
 
 
 SAMPLER_FEATURES = ("speed", "vx", "gait_speed")
+SELECTION_COMMAND_SETS = ("random", "grid")
+SELECTION_RANKS = ("loss", "fd")
 
 
 @dataclass(frozen=True)
@@ -92,13 +94,19 @@ class LongRolloutConfig:
 
 @dataclass(frozen=True)
 class SelectionConfig:
-    """Checkpoint selection by long rollouts from standing (runlab.models.selection); off when
-    seconds = 0."""
+    """Checkpoint selection (runlab.models.selection): by long rollouts from standing when
+    seconds > 0, by validation FD_frame when rank = "fd"; by the validation loss alone without
+    either."""
 
     seconds: float = 0.0  # rollout length (0: select by validation loss alone)
-    commands: int = 64  # validation commands, drawn from the command box
+    command_set: str = "random"  # "random": `commands` draws from the box; "grid": the eval grid
+    commands: int = 64  # random validation commands
     seed: int = 0
-    start_epoch: int = 0  # epochs before this one are not candidates (0: every epoch)
+    start_epoch: int = 0  # earlier epochs are not candidates (a shorter run: its last epoch is)
+    rank: str = (
+        "loss"  # among equally stable epochs: "loss" (24-step) or "fd" (validation FD_frame)
+    )
+    keep_candidates: bool = False  # also export every candidate epoch (epochs/epoch_NNN.pt)
 
 
 @dataclass(frozen=True)
@@ -136,6 +144,8 @@ class EvalConfig:
     grid_wz: tuple[float, ...] = (-0.5, 0.0, 0.5)
     stability_s: float = 60.0
     stability_test_starts: int = 2  # test frames per grid command (plus the standing start)
+    off_grid_commands: int = 64  # also from standing: random commands between the grid's (0: off)
+    off_grid_seed: int = 1  # not train.selection.seed's draws
     divergence_z: float = 8.0
     joint_limit_margin: float = 0.05  # rad beyond the MJCF range that counts as a breach
     freeze_ratio: float = 0.2
@@ -256,10 +266,10 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
             f"{where} [train.selection] needs seconds >= 0, commands >= 1 and start_epoch >= 0 "
             f"(seconds={sel.seconds}, commands={sel.commands}, start_epoch={sel.start_epoch})"
         )
-    if sel.seconds > 0 and sel.start_epoch > cfg.train.epochs:
+    if sel.command_set not in SELECTION_COMMAND_SETS or sel.rank not in SELECTION_RANKS:
         raise ConfigError(
-            f"{where} [train.selection] start_epoch = {sel.start_epoch} is after the last epoch "
-            f"({cfg.train.epochs}): no epoch would be a candidate"
+            f"{where} [train.selection] command_set must be one of {SELECTION_COMMAND_SETS} and "
+            f"rank one of {SELECTION_RANKS} (command_set={sel.command_set!r}, rank={sel.rank!r})"
         )
     if 0 < sel.seconds <= 5.0 + cfg.eval.freeze_window_s:
         raise ConfigError(

@@ -14,20 +14,22 @@ import numpy as np
 
 from runlab.models.checkpoint import Generator
 from runlab.models.config import CMGConfig
-from runlab.models.data import ClipArrays, Split
+from runlab.models.data import Split
 from runlab.models.gait_metrics import foot_track, gait_stats, source_duty, transition_speed
 from runlab.models.metrics import (
     FeatureScale,
-    block_halves,
     command_cell,
     fd_with_floor,
     l_rec,
     window_features,
 )
+from runlab.models.realism import clip_rollouts, frame_fd
 from runlab.models.rollout import rollout
+from runlab.models.selection import validation_commands
 from runlab.models.stability import (
     BOUND_TOL,
     SpeedReference,
+    diverged,
     divergence_causes,
     drift,
     frozen,
@@ -119,47 +121,26 @@ def reference_gait(
     return out
 
 
-def _clip_rollouts(gen: Generator, clips: ClipArrays, samples: int, seed: int) -> list[np.ndarray]:
-    """One open-loop rollout per clip (``samples`` per clip for a stochastic generator), each
-    from the clip's first frame under the clip's own commands."""
-    t_max = max(c.frames for c in clips.clips)
-    starts, cmds = [], []
-    for clip in clips.clips:
-        pad = np.repeat(clip.command[-1:], t_max - clip.frames, axis=0)
-        starts.append(clip.motion[0])
-        cmds.append(np.concatenate([clip.command, pad])[: t_max - 1])
-    starts_a = np.tile(np.asarray(starts), (samples, 1))
-    cmds_a = np.tile(np.asarray(cmds), (samples, 1, 1))
-    traj = rollout(gen, starts_a, cmds_a, seed=seed)
-    return [traj[k][: clips.clips[k % len(clips)].frames] for k in range(len(traj))]
-
-
 def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dict[str, Any]:
     test, drop = ref.split.test, round(cfg.eval.drop_s * cfg.fps)
     samples = cfg.eval.baseline_samples if gen.model.stochastic else 1
-    trajs = _clip_rollouts(gen, test, samples, seed)
+    trajs = clip_rollouts(gen, test, samples, seed)
     win, stride = _windows(cfg)
-    g_frames = np.concatenate([t[drop:] for t in trajs])
-    r_frames, r_half, g_feats, r_feats, r_whalf = [], [], [], [], []
+    frame = frame_fd(gen, test, trajs, cfg, seed)
+    r_feats, r_whalf = [], []
     for clip in test.clips:
-        r_frames.append(clip.motion[drop:])
-        r_half.append(block_halves(clip.frames - drop, int(cfg.fps)))
         f = window_features(clip.joint_pos[drop:], cfg.fps, win, stride)
         r_feats.append(f)
         r_whalf.append((np.arange(len(f)) // 2) % 2)
-    for t in trajs:
-        g_feats.append(window_features(t[drop:, :29], cfg.fps, win, stride))
-    norm = gen.normalizer
-    rz, rh = norm.motion_np(np.concatenate(r_frames)), np.concatenate(r_half)
-    frame = fd_with_floor(norm.motion_np(g_frames), rz[rh == 0], rz[rh == 1], cfg.eval.fd_n, seed)
+    g_feats = [window_features(t[drop:, :29], cfg.fps, win, stride) for t in trajs]
     rf, wh = ref.scale(np.concatenate(r_feats)), np.concatenate(r_whalf)
     gf = ref.scale(np.concatenate(g_feats))
     window = fd_with_floor(gf, rf[wh == 0], rf[wh == 1], cfg.eval.fd_n, seed)
     return {
         "fd_frame": {
             **frame.as_dict(),
-            "generated_pool": len(g_frames),
-            "reference_pool": len(rz),
+            "generated_pool": sum(len(t) - drop for t in trajs),
+            "reference_pool": sum(c.frames - drop for c in test.clips),
             "rollouts": len(trajs),
         },
         "fd_win": {**window.as_dict(), "generated_pool": len(gf), "reference_pool": len(rf)},
@@ -240,11 +221,40 @@ def stability_metrics(
             "frozen_commands": b_cmd[js & frz].round(3).tolist(),
         }
     out["drift"] = drift(traj, ~div, ref.scale, cfg.fps, ec, ec.fd_n, seed)
+    if ec.off_grid_commands > 0:
+        out["off_grid"] = off_grid_stability(gen, ref, cfg, g1, seed)
     straight = np.flatnonzero((start_kind == "standing") & (b_cmd[:, 1] == 0) & (b_cmd[:, 2] == 0))
     return out, {
         "gait_traj": traj[straight],
         "gait_vx": b_cmd[straight, 0],
         "gait_ok": ~div[straight],
+    }
+
+
+def off_grid_stability(
+    gen: Generator, ref: Reference, cfg: CMGConfig, g1: G1, seed: int
+) -> dict[str, Any]:
+    """60 s from standing under random commands from the command box, between and beside the
+    grid's: a generator whose checkpoint was selected on the grid is checked on commands it was
+    not selected on."""
+    ec, box = cfg.eval, cfg.normalization
+    low, high = np.asarray(box.command_box_min), np.asarray(box.command_box_max)
+    commands = validation_commands(ec.off_grid_commands, low, high, ec.off_grid_seed)
+    start = np.repeat(gen.standing.numpy()[None].astype(np.float64), len(commands), axis=0)
+    steps = int(ec.stability_s * cfg.fps)
+    traj = rollout(gen, start, np.repeat(commands[:, None, :], steps, axis=1), seed=seed)
+    norm = gen.normalizer
+    div = diverged(traj, (traj - norm.mean.numpy()) / norm.std.numpy(), g1.lower, g1.upper, ec)
+    frz, judged = frozen(traj, commands, ref.speed, cfg.fps, ec)
+    js = judged & ~div
+    return {
+        "rollouts": len(traj),
+        "seed": ec.off_grid_seed,
+        "divergence_rate": float(div.mean()),
+        "freeze_rate": float(frz[js].mean()) if js.any() else float("nan"),
+        "freeze_judged": int(js.sum()),
+        "diverged_commands": commands[div].round(3).tolist(),
+        "frozen_commands": commands[js & frz].round(3).tolist(),
     }
 
 

@@ -21,6 +21,23 @@ def find_run(ctx: StageContext) -> Path:
     return find_stage_run(ctx, "train-cmg", ctx.options.get("run"))
 
 
+def selection_info(cfg: Any) -> dict[str, Any]:
+    """How the run chose its exported epochs, and whether that choice already looked at the
+    standing-start grid rollouts the checks below judge (then those checks are not independent
+    evidence; FD on the test split, the test starts and the off-grid commands still are)."""
+    sc = cfg.train.selection
+    rollouts = sc.seconds > 0
+    return {
+        "rollout_seconds": sc.seconds,
+        "command_set": sc.command_set if rollouts else None,
+        "rank": sc.rank,
+        "start_epoch": sc.start_epoch if rollouts or sc.rank != "loss" else 0,
+        "on_eval_grid": bool(
+            rollouts and sc.command_set == "grid" and sc.seconds >= cfg.eval.stability_s
+        ),
+    }
+
+
 def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
     """The acceptance checks of issue 5, on the CMG's seed means."""
     if "cmg" not in results["generators"]:
@@ -34,6 +51,11 @@ def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
     frz_max = max((f for f in frz if f == f), default=float("nan"))
     slope = agg["cadence slope"]["mean"]
     trans = agg["walk-run transition"]
+    selected = (
+        " (checkpoints selected on these rollouts: train.selection)"
+        if results.get("selection", {}).get("on_eval_grid")
+        else ""
+    )
     return [
         {
             "name": "FD_frame within 3x its floor",
@@ -43,12 +65,12 @@ def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
         {
             "name": "no divergence from standing, any grid command",
             "ok": bool(div == 0.0),
-            "detail": f"worst seed {div:.3f}",
+            "detail": f"worst seed {div:.3f}{selected}",
         },
         {
             "name": "no freeze from standing, any judged grid command",
             "ok": bool(frz_max == 0.0),
-            "detail": f"worst seed {frz_max:.3f}",
+            "detail": f"worst seed {frz_max:.3f}{selected}",
         },
         {
             "name": "cadence rises with commanded speed",
@@ -104,7 +126,9 @@ def run(ctx: StageContext) -> dict[str, Any]:
             continue
         gen = load_generator(run_dir / entry["path"])
         metrics, arrays = evaluate_generator(gen, ref, cfg, g1, seed=entry["seed"])
-        per_kind.setdefault(entry["kind"], []).append({"seed": entry["seed"], **metrics})
+        per_kind.setdefault(entry["kind"], []).append(
+            {"seed": entry["seed"], "epoch": gen.meta.get("epoch"), **metrics}
+        )
         ramps.setdefault(entry["kind"], arrays["ramp"])
     out = runs_dir(ctx.data_root, "eval-cmg") / info["run"]
     results: dict[str, Any] = {
@@ -121,6 +145,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         },
         "reference_gait": ref.gait,
         "overrides": list(opts.get("set") or []),
+        "selection": selection_info(cfg),
     }
     results["checks"] = checks(results)
     results["plots"] = write_plots(results, ramps, out / "plots")

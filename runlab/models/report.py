@@ -44,6 +44,8 @@ ROWS: tuple[tuple[str, tuple[str, ...], str, str], ...] = (
     ),
     ("freeze (standing)", ("stability", "standing", "freeze_rate"), ".3f", ""),
     ("freeze (test starts)", ("stability", "test", "freeze_rate"), ".3f", ""),
+    ("divergence (standing, off-grid)", ("stability", "off_grid", "divergence_rate"), ".3f", ""),
+    ("freeze (standing, off-grid)", ("stability", "off_grid", "freeze_rate"), ".3f", ""),
     ("drift FD_win 50-60 s vs 5-15 s", ("stability", "drift", "fd"), ".2f", ""),
     ("drift floor", ("stability", "drift", "floor"), ".2f", ""),
     ("cadence slope", ("gait", "cadence_slope_spm_per_m_s"), ".1f", "spm per m/s"),
@@ -90,6 +92,26 @@ def _cell(agg: dict[str, Any], fmt: str) -> str:
     return text if agg["finite"] == agg["seeds"] else f"{text} ({agg['finite']}/{agg['seeds']})"
 
 
+def selection_line(results: dict[str, Any], kinds: list[str]) -> str:
+    """Which epoch each seed exported, and by what rule."""
+    sel = results.get("selection") or {}
+    epochs = "; ".join(
+        f"{k} {[m.get('epoch') for m in results['generators'][k]['per_seed']]}" for k in kinds
+    )
+    if sel.get("rollout_seconds", 0) > 0:
+        rule = (
+            f"fewest diverged + frozen {sel['rollout_seconds']:g} s rollouts from standing "
+            f"({sel['command_set']} commands), then the lowest "
+            + ("validation FD_frame/floor" if sel["rank"] == "fd" else "validation loss")
+            + f", from epoch {sel['start_epoch']} or a shorter run's last"
+        )
+    elif sel.get("rank") == "fd":
+        rule = f"lowest validation FD_frame/floor from epoch {sel['start_epoch']}"
+    else:
+        rule = "lowest validation loss"
+    return f"Exported epochs: {epochs} (selection: {rule})."
+
+
 def markdown(results: dict[str, Any]) -> str:
     kinds = sorted(results["generators"], key=lambda k: (k != "cmg", k))
     lines = [
@@ -99,6 +121,8 @@ def markdown(results: dict[str, Any]) -> str:
         f"{results['test']['frames']} frames. Mean ± std over seeds "
         + ", ".join(f"{k}: {results['generators'][k]['seeds']}" for k in kinds)
         + ".",
+        "",
+        selection_line(results, kinds),
         "",
         "| metric | " + " | ".join(kinds) + " | unit |",
         "|---|" + "---|" * len(kinds) + "---|",

@@ -5,9 +5,12 @@ seconds, and the epochs of one run differ in that: one epoch's model keeps stepp
 command, the next settles into a still pose under one of them. So each candidate epoch is also
 rolled out from the data's standing frame under a fixed set of validation commands, and an epoch
 whose rollouts diverge or freeze (the eval's own rules, runlab.models.stability) loses to one whose
-rollouts do not, whatever their validation losses. The commands are drawn at random from the
+rollouts do not, whatever their validation losses. The commands are either drawn at random from the
 command box (each component zero a third of the time, so straight lines and turning in place are
-common), not taken from the evaluation grid.
+common) or the evaluation's command grid: the grid is the operating envelope the generator is
+specified for, and it holds commands only, no held-out data. Equally stable epochs are ranked by
+the 24-step validation loss or by FD_frame on the validation split (runlab.models.realism), the
+realism number the report uses, computed on clips the test split does not hold.
 """
 
 from __future__ import annotations
@@ -19,8 +22,9 @@ import numpy as np
 from runlab.models.checkpoint import Generator
 from runlab.models.config import CMGConfig
 from runlab.models.data import ClipArrays
+from runlab.models.realism import split_fd
 from runlab.models.rollout import rollout
-from runlab.models.stability import SpeedReference, diverged, frozen, speed_reference
+from runlab.models.stability import SpeedReference, diverged, frozen, grid, speed_reference
 
 
 def validation_commands(count: int, low: np.ndarray, high: np.ndarray, seed: int) -> np.ndarray:
@@ -46,9 +50,11 @@ class StabilityCheck:
     ) -> StabilityCheck:
         sc = cfg.train.selection
         box = cfg.normalization
-        commands = validation_commands(
-            sc.commands, np.asarray(box.command_box_min), np.asarray(box.command_box_max), sc.seed
-        )
+        if sc.command_set == "grid":
+            commands = grid(cfg.eval)
+        else:
+            low, high = np.asarray(box.command_box_min), np.asarray(box.command_box_max)
+            commands = validation_commands(sc.commands, low, high, sc.seed)
         window = int(cfg.eval.freeze_window_s * cfg.fps)
         speed = speed_reference(train, window)
         return cls(commands, int(sc.seconds * cfg.fps), speed, lower, upper, cfg)
@@ -67,3 +73,9 @@ class StabilityCheck:
             "val_frozen": float((frz & judged & ~div).sum()),
             "val_judged": float(judged.sum()),
         }
+
+
+def validation_realism(gen: Generator, val: ClipArrays, cfg: CMGConfig, seed: int) -> dict:
+    """FD_frame of rollouts of the validation clips against those clips, with its floor."""
+    fd = split_fd(gen, val, cfg, seed)
+    return {"val_fd": fd.fd, "val_fd_floor": fd.floor, "val_fd_ratio": fd.ratio}

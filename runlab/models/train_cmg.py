@@ -31,7 +31,7 @@ from runlab.models.joint_range import z_bounds
 from runlab.models.long_rollout import free_rollout, tail_statistics_loss
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
-from runlab.models.selection import StabilityCheck
+from runlab.models.selection import StabilityCheck, validation_realism
 
 console = Console()
 
@@ -190,6 +190,7 @@ class Trainer:
         self.standing = torch.tensor(standing_frame(split), dtype=torch.float32)
         self.joint_names = split.train.joint_names
         self.train_w = make_windows(split.train, tc.rollout + 1)
+        self.val_clips = split.val
         self.val_w = make_windows(split.val, tc.rollout + 1)
         self.train_m, self.train_c = self._scaled(self.train_w)
         self.val_m, self.val_c = self._val_batch()
@@ -221,8 +222,9 @@ class Trainer:
         self.generator = torch.Generator().manual_seed(seed + 2)
         self.epoch = 0  # next epoch to run
         self.history: list[dict[str, Any]] = []
-        # (val_rollout, epoch, unstable validation rollouts): fewest unstable, then lowest loss
-        self.best = (float("inf"), -1, float("inf"))
+        # (val_rollout, epoch, unstable validation rollouts, rank score): fewest unstable, then
+        # the lowest score (the validation loss, or validation FD_frame/floor with rank = "fd")
+        self.best = (float("inf"), -1, float("inf"), float("inf"))
         self.stability = (
             StabilityCheck.build(split.train, cfg, *self._joint_range_rad())
             if tc.selection.seconds > 0
@@ -329,8 +331,11 @@ class Trainer:
         torch.set_rng_state(state["torch_rng"])
         self.epoch = int(state["epoch"])
         self.history = json.loads(state["history"])
-        best = [*state["best"], 0.0][:3]  # checkpoints made before selection hold two entries
-        self.best = (float(best[0]), int(best[1]), float(best[2]))
+        # older checkpoints hold 2 entries (no selection) or 3 (no rank score: the loss)
+        old = list(state["best"])
+        val, epoch, unstable = [*old, 0.0][:3]
+        score = old[3] if len(old) > 3 else val
+        self.best = (float(val), int(epoch), float(unstable), float(score))
         if self.average is not None:
             self.average.load_state_dict(state["average"])
 
@@ -432,21 +437,32 @@ class Trainer:
             "val_rollout": generated_rollout_mse(model, self.val_m, self.val_c, False),
         }
 
-    def _better(self, unstable: float | None, val: float) -> bool:
-        if unstable is None or not np.isfinite(val):
-            return False
-        return (unstable, val) < (self.best[2], self.best[0])
+    def _better(self, unstable: float, score: float) -> bool:
+        return bool(np.isfinite(score)) and (unstable, score) < (self.best[2], self.best[3])
 
-    def _stability(self, row: dict[str, Any]) -> float | None:
-        """Diverged + frozen validation rollouts of this epoch (0 without selection), added to
-        ``row``; None when the epoch is not a candidate."""
-        if self.stability is None:
-            return 0.0
-        if row["epoch"] < self.train_cfg.selection.start_epoch:
+    def _candidate(self, row: dict[str, Any]) -> tuple[float, float] | None:
+        """(unstable validation rollouts, rank score) of this epoch, with the checks' numbers added
+        to ``row``; None when the epoch is not a candidate. Without selection every epoch is one,
+        ranked by its validation loss."""
+        sc = self.train_cfg.selection
+        if self.stability is None and sc.rank == "loss":
+            return 0.0, row["val_rollout"]
+        if row["epoch"] < min(sc.start_epoch, self.train_cfg.epochs):  # a short run: its last
             return None
         gen = Generator(self.evaluated, self.normalizer, self.standing, {})
-        row.update(self.stability(gen, seed=self.seed))
-        return row["val_diverged"] + row["val_frozen"]
+        unstable = 0.0
+        if self.stability is not None:
+            row.update(self.stability(gen, seed=self.seed))
+            unstable = row["val_diverged"] + row["val_frozen"]
+        score = row["val_rollout"]
+        if sc.rank == "fd":
+            row.update(validation_realism(gen, self.val_clips, self.cfg, self.seed))
+            score = row["val_fd_ratio"]
+        if sc.keep_candidates:
+            self.export_generator(
+                self.out_dir / "epochs" / f"epoch_{row['epoch']:03d}.pt", row["epoch"]
+            )
+        return unstable, score
 
     def fit(self, resume: bool = False, stop_after: int | None = None) -> TrainResult:
         """Train to ``cfg.train.epochs`` (or stop after epoch ``stop_after``, for tests)."""
@@ -470,15 +486,15 @@ class Trainer:
             while self.epoch < last:
                 task = bar.add_task("", total=tc.iterations_per_epoch, ep=self.epoch + 1)
                 row = {"epoch": self.epoch + 1, **self.train_epoch(bar, task), **self.validate()}
-                unstable = self._stability(row)
+                candidate = self._candidate(row)
                 bar.remove_task(task)
                 self.history.append(row)
                 step = (self.epoch + 1) * tc.iterations_per_epoch
                 for key, value in row.items():
                     if isinstance(value, float):
                         writer.add_scalar(f"{self.kind}/{key}", value, step)
-                if self._better(unstable, row["val_rollout"]):
-                    self.best = (row["val_rollout"], row["epoch"], unstable)
+                if candidate is not None and self._better(*candidate):
+                    self.best = (row["val_rollout"], row["epoch"], *candidate)
                     self.export_generator(self.generator_path, row["epoch"])
                 self.epoch += 1
                 self.save_last()
@@ -494,6 +510,7 @@ class Trainer:
                             if "val_frozen" in row
                             else ""
                         )
+                        + (f" val FD {row['val_fd_ratio']:.2f}x" if "val_fd_ratio" in row else "")
                     )
         writer.close()
         self.export_generator(self.out_dir / "generator_last.pt", self.epoch)

@@ -1,0 +1,52 @@
+"""FD_frame of one generator on one split's clips (METRICS.md "Realism").
+
+The evaluation scores the test split with it; checkpoint selection scores the validation split
+with the same code, so the number an epoch is chosen by is the number the report defines.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runlab.models.checkpoint import Generator
+from runlab.models.config import CMGConfig
+from runlab.models.data import ClipArrays
+from runlab.models.metrics import FDResult, block_halves, fd_with_floor
+from runlab.models.rollout import rollout
+
+
+def clip_rollouts(gen: Generator, clips: ClipArrays, samples: int, seed: int) -> list[np.ndarray]:
+    """One open-loop rollout per clip (``samples`` per clip for a stochastic generator), each
+    from the clip's first frame under the clip's own commands."""
+    t_max = max(c.frames for c in clips.clips)
+    starts, cmds = [], []
+    for clip in clips.clips:
+        pad = np.repeat(clip.command[-1:], t_max - clip.frames, axis=0)
+        starts.append(clip.motion[0])
+        cmds.append(np.concatenate([clip.command, pad])[: t_max - 1])
+    starts_a = np.tile(np.asarray(starts), (samples, 1))
+    cmds_a = np.tile(np.asarray(cmds), (samples, 1, 1))
+    traj = rollout(gen, starts_a, cmds_a, seed=seed)
+    return [traj[k][: clips.clips[k % len(clips)].frames] for k in range(len(traj))]
+
+
+def frame_fd(
+    gen: Generator, clips: ClipArrays, trajs: list[np.ndarray], cfg: CMGConfig, seed: int
+) -> FDResult:
+    """FD between the rollouts' frames and the clips' frames (z-scored, first ``drop_s`` of each
+    dropped), with the floor of the clips' alternating 1 s blocks against each other."""
+    drop = round(cfg.eval.drop_s * cfg.fps)
+    g_frames = np.concatenate([t[drop:] for t in trajs])
+    r_frames = np.concatenate([clip.motion[drop:] for clip in clips.clips])
+    halves = np.concatenate([block_halves(c.frames - drop, int(cfg.fps)) for c in clips.clips])
+    norm = gen.normalizer
+    rz = norm.motion_np(r_frames)
+    return fd_with_floor(
+        norm.motion_np(g_frames), rz[halves == 0], rz[halves == 1], cfg.eval.fd_n, seed
+    )
+
+
+def split_fd(gen: Generator, clips: ClipArrays, cfg: CMGConfig, seed: int) -> FDResult:
+    """Roll out every clip once per sample and score its frames."""
+    samples = cfg.eval.baseline_samples if gen.model.stochastic else 1
+    return frame_fd(gen, clips, clip_rollouts(gen, clips, samples, seed), cfg, seed)
