@@ -25,11 +25,10 @@ from runlab.models.metrics import (
 )
 from runlab.models.realism import clip_rollouts, frame_fd
 from runlab.models.rollout import rollout
-from runlab.models.selection import validation_commands
+from runlab.models.selection import judge_from_standing, validation_commands
 from runlab.models.stability import (
     BOUND_TOL,
     SpeedReference,
-    diverged,
     divergence_causes,
     drift,
     frozen,
@@ -240,15 +239,13 @@ def off_grid_stability(
     ec, box = cfg.eval, cfg.normalization
     low, high = np.asarray(box.command_box_min), np.asarray(box.command_box_max)
     commands = validation_commands(ec.off_grid_commands, low, high, ec.off_grid_seed)
-    start = np.repeat(gen.standing.numpy()[None].astype(np.float64), len(commands), axis=0)
     steps = int(ec.stability_s * cfg.fps)
-    traj = rollout(gen, start, np.repeat(commands[:, None, :], steps, axis=1), seed=seed)
-    norm = gen.normalizer
-    div = diverged(traj, (traj - norm.mean.numpy()) / norm.std.numpy(), g1.lower, g1.upper, ec)
-    frz, judged = frozen(traj, commands, ref.speed, cfg.fps, ec)
+    div, frz, judged = judge_from_standing(
+        gen, commands, steps, ref.speed, g1.lower, g1.upper, cfg, seed
+    )
     js = judged & ~div
     return {
-        "rollouts": len(traj),
+        "rollouts": len(commands),
         "seed": ec.off_grid_seed,
         "divergence_rate": float(div.mean()),
         "freeze_rate": float(frz[js].mean()) if js.any() else float("nan"),

@@ -61,18 +61,34 @@ class StabilityCheck:
 
     def __call__(self, gen: Generator, seed: int = 0) -> dict[str, float]:
         """Rollouts from standing: how many diverge, and how many of the judged ones freeze."""
-        start = np.repeat(gen.standing.numpy()[None].astype(np.float64), len(self.commands), 0)
-        cmd = np.repeat(self.commands[:, None, :], self.steps, axis=1)
-        traj = rollout(gen, start, cmd, seed=seed)
-        norm = gen.normalizer
-        z = (traj - norm.mean.numpy()) / norm.std.numpy()
-        div = diverged(traj, z, self.lower, self.upper, self.cfg.eval)
-        frz, judged = frozen(traj, self.commands, self.speed, self.cfg.fps, self.cfg.eval)
+        div, frz, judged = judge_from_standing(
+            gen, self.commands, self.steps, self.speed, self.lower, self.upper, self.cfg, seed
+        )
         return {
             "val_diverged": float(div.sum()),
             "val_frozen": float((frz & judged & ~div).sum()),
             "val_judged": float(judged.sum()),
         }
+
+
+def judge_from_standing(
+    gen: Generator,
+    commands: np.ndarray,
+    steps: int,
+    speed: SpeedReference,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    cfg: CMGConfig,
+    seed: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(diverged, frozen, judged) per command, each held for ``steps`` from the standing frame."""
+    start = np.repeat(gen.standing.numpy()[None].astype(np.float64), len(commands), 0)
+    traj = rollout(gen, start, np.repeat(commands[:, None, :], steps, axis=1), seed=seed)
+    norm = gen.normalizer
+    z = (traj - norm.mean.numpy()) / norm.std.numpy()
+    div = diverged(traj, z, lower, upper, cfg.eval)
+    frz, judged = frozen(traj, commands, speed, cfg.fps, cfg.eval)
+    return div, frz, judged
 
 
 def validation_realism(gen: Generator, val: ClipArrays, cfg: CMGConfig, seed: int) -> dict:
