@@ -60,7 +60,10 @@ def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
         {
             "name": "FD_frame within 3x its floor",
             "ok": bool(ratio <= 3.0),
-            "detail": f"ratio {ratio:.2f} at N = {n}",
+            # three decimals and the seeds: a mean of 3.004 printed as "3.00" reads as a pass
+            "detail": f"seed mean {ratio:.3f} (seeds "
+            + ", ".join(f"{m['fd_frame']['ratio']:.3f}" for m in per)
+            + f") at N = {n}, limit 3",
         },
         {
             "name": "no divergence from standing, any grid command",
