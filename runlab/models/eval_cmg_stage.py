@@ -38,6 +38,9 @@ def selection_info(cfg: Any) -> dict[str, Any]:
     }
 
 
+FD_RATIO_LIMIT = 3.0  # issue 5: FD_frame within 3x its floor (seed mean)
+
+
 def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
     """The acceptance checks of issue 5, on the CMG's seed means."""
     if "cmg" not in results["generators"]:
@@ -59,11 +62,11 @@ def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
     return [
         {
             "name": "FD_frame within 3x its floor",
-            "ok": bool(ratio <= 3.0),
+            "ok": bool(ratio <= FD_RATIO_LIMIT),
             # three decimals and the seeds: a mean of 3.004 printed as "3.00" reads as a pass
             "detail": f"seed mean {ratio:.3f} (seeds "
             + ", ".join(f"{m['fd_frame']['ratio']:.3f}" for m in per)
-            + f") at N = {n}, limit 3",
+            + f") at N = {n}, limit {FD_RATIO_LIMIT:g}",
         },
         {
             "name": "no divergence from standing, any grid command",
