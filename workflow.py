@@ -77,7 +77,9 @@ def _task(
         "targets": [str(ctx.summary_path(stage.name))],
         "uptodate": [
             *([False] if force else []),
-            config_changed({"options": options, "data": str(ctx.data_root)}),
+            config_changed(
+                {"options": options, "data": str(ctx.data_root), "settings": stage.settings(ctx)}
+            ),
             *(_file_unchanged(path) for path in stage.optional_inputs(ctx)),
         ],
         "task_dep": list(stage.required(ctx)),

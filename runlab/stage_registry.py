@@ -181,6 +181,7 @@ STAGES: tuple[Stage, ...] = (
         run=_lazy("runlab.models.train_cmg_stage:run"),
         requires=("curate",),
         configs=("cmg.toml", "store.toml"),
+        config_option="config",
         code=tuple(
             f"runlab/models/{m}.py"
             for m in (
@@ -239,6 +240,7 @@ STAGES: tuple[Stage, ...] = (
         run=_lazy("runlab.models.eval_cmg_stage:run"),
         requires=("train-cmg",),
         configs=("cmg.toml",),
+        config_option="config",
         code=tuple(
             f"runlab/models/{m}.py"
             for m in (
@@ -284,6 +286,7 @@ STAGES: tuple[Stage, ...] = (
         run=_lazy("runlab.policy.train_stage:run"),
         requires=("train-cmg",),
         configs=("policy.toml", "sim/g1.toml", "sim/rewards.toml", "sim/randomization.toml"),
+        config_option="config",
         code=(
             *(f"runlab/sim/{m}.py" for m in _SIM_MODULES),
             "runlab/models/inference.py",  # the CMG in the loop

@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runlab.paths import ASSETS, REPO_ROOT
+from runlab.config import ConfigError, load_toml
+from runlab.paths import REPO_ROOT
 
 
 @dataclass
@@ -45,7 +46,9 @@ class Stage:
     help: str
     run: Callable[[StageContext], dict[str, Any]]
     requires: tuple[str, ...] = ()
-    configs: tuple[str, ...] = ()  # files under assets/
+    configs: tuple[str, ...] = ()  # files under assets/, compared by their parsed values
+    # The option that names another configuration file the stage reads (``--config``), if any.
+    config_option: str | None = None
     code: tuple[str, ...] = ()  # source files (relative to the repo) whose change reruns the stage
     options: tuple[Option, ...] = ()
     inputs: Callable[[StageContext], list[Path]] = lambda ctx: []
@@ -61,8 +64,27 @@ class Stage:
         return self.needs(ctx) if self.needs else self.requires
 
     def dependency_files(self, ctx: StageContext) -> list[str]:
-        files = [ASSETS / c for c in self.configs] + [REPO_ROOT / c for c in self.code]
+        files = [REPO_ROOT / c for c in self.code]
         return sorted({str(p) for p in files} | {str(p) for p in self.inputs(ctx)})
+
+    def settings(self, ctx: StageContext) -> dict[str, Any]:
+        """The stage's configuration files as parsed values, part of its up-to-date signature.
+
+        Compared as values, not as text, so a comment or the layout of a TOML file does not rerun
+        a stage (a 78-minute training run, for train-cmg), while a changed value does. A file that
+        is missing or invalid is recorded as such and the stage itself reports it when it runs.
+        """
+        names = list(self.configs)
+        chosen = ctx.options.get(self.config_option) if self.config_option else None
+        if chosen and str(chosen) not in names:
+            names.append(str(chosen))
+        values: dict[str, Any] = {}
+        for name in names:
+            try:
+                values[name] = load_toml(name)
+            except ConfigError as exc:
+                values[name] = f"unreadable: {exc}"
+        return values
 
 
 class RunNotFound(FileNotFoundError):

@@ -169,3 +169,29 @@ def test_a_missing_run_is_one_clear_message_not_a_traceback(tmp_path):
     assert "eval-cmg:" in text and "no_such_run is not a train-cmg run (no run.json)" in text
     assert "Traceback" not in text
     assert not (tmp_path / "runs" / "train-cmg").exists()  # nothing was trained first
+
+
+def test_configs_count_by_value_not_by_text(tmp_path, monkeypatch):
+    from runlab.stages import Stage, StageContext
+
+    workflow = _load_workflow()
+    runs: list[str] = []
+    config = tmp_path / "stage.toml"
+    chosen = tmp_path / "chosen.toml"
+    config.write_text("[train]\nepochs = 4\n")
+    chosen.write_text("x = 1\n")
+    stage = Stage("s", "reads its config", lambda ctx: runs.append("s") or {},
+                  configs=(str(config),), config_option="config")  # fmt: skip
+    monkeypatch.setattr(workflow, "STAGES", (stage,))
+    ctx = StageContext(tmp_path / "data", {"config": str(chosen)})
+
+    assert workflow._run(stage, ctx, force=False) == 0
+    config.write_text("# a comment, new layout\n[train]\nepochs    = 4   # the same value\n")
+    assert workflow._run(stage, ctx, force=False) == 0
+    assert runs == ["s"]  # a comment does not rerun the stage
+    config.write_text("[train]\nepochs = 5\n")
+    assert workflow._run(stage, ctx, force=False) == 0
+    assert runs == ["s", "s"]  # a value does
+    chosen.write_text("x = 2\n")  # the file named by --config counts too
+    assert workflow._run(stage, ctx, force=False) == 0
+    assert runs == ["s", "s", "s"]
