@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from runlab.config import ConfigError, load_toml
+from runlab.config import ConfigError, config_hash, load_toml
 from runlab.paths import REPO_ROOT
 
 
@@ -67,8 +67,8 @@ class Stage:
         files = [REPO_ROOT / c for c in self.code]
         return sorted({str(p) for p in files} | {str(p) for p in self.inputs(ctx)})
 
-    def settings(self, ctx: StageContext) -> dict[str, Any]:
-        """The stage's configuration files as parsed values, part of its up-to-date signature.
+    def settings(self, ctx: StageContext) -> dict[str, str]:
+        """A hash of each configuration file's parsed values, part of its up-to-date signature.
 
         Compared as values, not as text, so a comment or the layout of a TOML file does not rerun
         a stage (a 78-minute training run, for train-cmg), while a changed value does. A file that
@@ -78,10 +78,10 @@ class Stage:
         chosen = ctx.options.get(self.config_option) if self.config_option else None
         if chosen and str(chosen) not in names:
             names.append(str(chosen))
-        values: dict[str, Any] = {}
-        for name in names:
+        values: dict[str, str] = {}
+        for name in names:  # hashed: TOML dates and times are not JSON, which doit's check needs
             try:
-                values[name] = load_toml(name)
+                values[name] = config_hash(load_toml(name))
             except ConfigError as exc:
                 values[name] = f"unreadable: {exc}"
         return values

@@ -192,6 +192,6 @@ def test_configs_count_by_value_not_by_text(tmp_path, monkeypatch):
     config.write_text("[train]\nepochs = 5\n")
     assert workflow._run(stage, ctx, force=False) == 0
     assert runs == ["s", "s"]  # a value does
-    chosen.write_text("x = 2\n")  # the file named by --config counts too
+    chosen.write_text("x = 2\nwhen = 2026-12-18T10:00:00\n")  # --config counts; TOML dates too
     assert workflow._run(stage, ctx, force=False) == 0
     assert runs == ["s", "s", "s"]
