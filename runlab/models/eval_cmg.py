@@ -23,7 +23,7 @@ from runlab.models.metrics import (
     l_rec,
     window_features,
 )
-from runlab.models.realism import clip_rollouts, frame_fd
+from runlab.models.realism import clip_rollouts, fd_by_motion, frame_fd
 from runlab.models.rollout import rollout
 from runlab.models.selection import judge_from_standing, validation_commands
 from runlab.models.stability import (
@@ -141,6 +141,7 @@ def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dic
             "generated_pool": sum(len(t) - drop for t in trajs),
             "reference_pool": sum(c.frames - drop for c in test.clips),
             "rollouts": len(trajs),
+            "by_motion": fd_by_motion(gen, test, trajs, cfg, seed),
         },
         "fd_win": {**window.as_dict(), "generated_pool": len(gf), "reference_pool": len(rf)},
     }

@@ -11,8 +11,9 @@ import numpy as np
 from runlab.models.checkpoint import Generator
 from runlab.models.config import CMGConfig
 from runlab.models.data import ClipArrays
-from runlab.models.metrics import FDResult, block_halves, fd_with_floor
+from runlab.models.metrics import FDResult, block_halves, fd_with_floor, frechet_distance
 from runlab.models.rollout import rollout
+from runlab.models.stability import LEG_JOINTS
 
 
 def clip_rollouts(gen: Generator, clips: ClipArrays, samples: int, seed: int) -> list[np.ndarray]:
@@ -50,3 +51,44 @@ def split_fd(gen: Generator, clips: ClipArrays, cfg: CMGConfig, seed: int) -> FD
     """Roll out every clip once per sample and score its frames."""
     samples = cfg.eval.baseline_samples if gen.model.stochastic else 1
     return frame_fd(gen, clips, clip_rollouts(gen, clips, samples, seed), cfg, seed)
+
+
+def fd_by_motion(
+    gen: Generator, clips: ClipArrays, trajs: list[np.ndarray], cfg: CMGConfig, seed: int
+) -> list[dict[str, float | int | str]]:
+    """Where FD_frame comes from: per motion (a clip with its mirror), the pooled FD_frame/floor
+    without it, the FD of its own frames, and the generated legs' amplitude against the data's.
+
+    A few held-out motions make the whole test split, so one motion the training clips do not
+    cover (another subject's style, a faster turn) can carry the number; this says which.
+    """
+    drop = round(cfg.eval.drop_s * cfg.fps)
+    norm = gen.normalizer
+    groups = sorted({c.group for c in clips.clips})
+    rows: list[dict[str, float | int | str]] = []
+    for group in groups:
+        own = [k for k, c in enumerate(clips.clips) if c.group == group]
+        own_t = [t for k, t in enumerate(trajs) if k % len(clips) in own]
+        rest_ids = {c.clip_id for c in clips.clips if c.group != group}
+        rest = clips.subset(rest_ids)
+        rest_t = [t for k, t in enumerate(trajs) if k % len(clips) not in own]
+        data = np.concatenate([clips.clips[k].motion[drop:] for k in own])
+        made = np.concatenate([t[drop:] for t in own_t])
+        cmd = np.concatenate([clips.clips[k].command[drop:] for k in own])
+        leg = LEG_JOINTS
+        without = frame_fd(gen, rest, rest_t, cfg, seed) if len(rest) else None
+        rows.append(
+            {
+                "motion": group,
+                "clips": len(own),
+                "frames": len(data),
+                "mean_vx": float(cmd[:, 0].mean()),
+                "mean_abs_wz": float(np.abs(cmd[:, 2]).mean()),
+                "data_leg_std": float(data[:, leg].std(0).mean()),
+                "leg_amplitude": float((made[:, leg].std(0) / data[:, leg].std(0)).mean()),
+                "fd_own": frechet_distance(norm.motion_np(made), norm.motion_np(data)),
+                "ratio_without": without.ratio if without else float("nan"),
+                "n_without": without.n if without else 0,
+            }
+        )
+    return rows

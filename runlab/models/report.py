@@ -112,6 +112,46 @@ def selection_line(results: dict[str, Any], kinds: list[str]) -> str:
     return f"Exported epochs: {epochs} (selection: {rule})."
 
 
+def motion_table(results: dict[str, Any], kinds: list[str]) -> list[str]:
+    """Per held-out motion: what FD_frame/floor would be without it, the FD of its own frames
+    and the generated legs' amplitude (generated / data leg-joint std), mean ± std over seeds."""
+    first = results["generators"][kinds[0]]["per_seed"][0]["fd_frame"].get("by_motion")
+    if not first:
+        return []
+    head = "| motion | frames | mean vx | mean abs wz | data leg std (rad) | "
+    head += " | ".join(
+        f"{k} FD/floor without it | {k} FD own frames | {k} leg amplitude" for k in kinds
+    )
+    lines = [
+        "",
+        "## Where FD_frame comes from (per held-out motion: a clip with its mirror)",
+        "",
+        head + " |",
+        "|---|---|---|---|---|" + "---|---|---|" * len(kinds),
+    ]
+    for i, row in enumerate(first):
+        cells = [
+            f"`{row['motion']}`",
+            str(row["frames"]),
+            f"{row['mean_vx']:.2f}",
+            f"{row['mean_abs_wz']:.2f}",
+            f"{row['data_leg_std']:.3f}",
+        ]
+        for k in kinds:
+            seeds = [m["fd_frame"]["by_motion"][i] for m in results["generators"][k]["per_seed"]]
+            for key, fmt in (("ratio_without", ".2f"), ("fd_own", ".2f"), ("leg_amplitude", ".3f")):
+                cells.append(_cell(mean_std([r[key] for r in seeds]), fmt))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "FD/floor without it: the table's FD_frame/floor with that motion's clips left out of both "
+        "sides (its own N and floor). FD own frames: that motion's generated frames against its "
+        "data frames (a few hundred frames: biased upward, compare rows with each other only). "
+        "Leg amplitude 1 means the generated legs swing as far as the data's.",
+    ]
+    return lines
+
+
 def markdown(results: dict[str, Any]) -> str:
     kinds = sorted(results["generators"], key=lambda k: (k != "cmg", k))
     lines = [
@@ -141,6 +181,7 @@ def markdown(results: dict[str, Any]) -> str:
                 }
             cells.append(", ".join(str(v) for v in sorted(vals, key=str)))
         lines.append(f"| {label} | " + " | ".join(cells) + " | |")
+    lines += motion_table(results, kinds)
     ref = results["reference_gait"]
     lines += [
         "",
