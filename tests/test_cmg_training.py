@@ -268,3 +268,18 @@ def test_trainer_sets_the_g1_joint_range_on_the_model(tmp_path):
     np.testing.assert_allclose(b.low[:29] * n.std[:29] + n.mean[:29], g1.lower, atol=1e-4)
     np.testing.assert_allclose(b.high[:29] * n.std[:29] + n.mean[:29], g1.upper, atol=1e-4)
     assert bool((b.low[29:] == -UNBOUNDED).all() and (b.high[29:] == UNBOUNDED).all())
+
+
+def test_a_late_long_rollout_start_leaves_the_earlier_epochs_as_they_were(tmp_path):
+    plain = _trainer(tmp_path, "plain")
+    plain.fit(stop_after=2)
+    late = _trainer(tmp_path, "late", (*LONG, "train.long_rollout.start_epoch=3"))
+    late.fit(stop_after=2)
+    for (name, a), (_, b) in zip(
+        plain.model.state_dict().items(), late.model.state_dict().items(), strict=True
+    ):
+        assert torch.equal(a, b), name  # epochs 1-2: the same training, bit for bit
+    late.fit(resume=True)
+    assert ["train_long" in row for row in late.history] == [False, False, True]
+    with pytest.raises(ConfigError, match="start_epoch"):
+        load_cmg_config("cmg.toml", ["train.long_rollout.start_epoch=0"])

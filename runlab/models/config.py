@@ -90,6 +90,7 @@ class LongRolloutConfig:
     weight: float = 1.0  # times the epoch's student probability
     detach_every: int = 0  # truncated back-propagation through segments this long (0: whole)
     tolerance: float = 0.0  # dead zone on each statistic's difference, z units (0: none)
+    start_epoch: int = 1  # the first epoch (counted from 1, as the logs do) that uses it
 
 
 @dataclass(frozen=True)
@@ -281,12 +282,14 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         lr.every < 0
         or lr.detach_every < 0
         or lr.tolerance < 0
+        or lr.start_epoch < 1
         or (lr.every and not 1 <= lr.tail <= lr.steps)
     ):
         raise ConfigError(
-            f"{where} [train.long_rollout] needs every >= 0, detach_every >= 0, tolerance >= 0 "
-            f"and 1 <= tail <= steps (every={lr.every}, detach_every={lr.detach_every}, "
-            f"tolerance={lr.tolerance}, tail={lr.tail}, steps={lr.steps})"
+            f"{where} [train.long_rollout] needs every >= 0, detach_every >= 0, tolerance >= 0, "
+            f"start_epoch >= 1 and 1 <= tail <= steps (every={lr.every}, "
+            f"detach_every={lr.detach_every}, tolerance={lr.tolerance}, "
+            f"start_epoch={lr.start_epoch}, tail={lr.tail}, steps={lr.steps})"
         )
     return cfg
 

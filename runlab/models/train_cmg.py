@@ -387,7 +387,7 @@ class Trainer:
         lc = tc.long_rollout
         long_draws = (
             self.long_sampler.indices(self.epoch, tc.iterations_per_epoch * lc.batch)
-            if self.long_sampler is not None and p > 0
+            if self.long_sampler is not None and p > 0 and self.epoch + 1 >= lc.start_epoch
             else None
         )
         longs: list[float] = []
