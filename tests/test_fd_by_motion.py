@@ -74,3 +74,15 @@ def test_the_report_lists_every_motion_with_its_seeds(tmp_path):
     body = [line for line in lines if line.startswith("| `")]
     assert len(body) == 3 and "1.000 ± 0.000" in body[0]
     assert motion_table({"generators": {"cmg": {"per_seed": [{"fd_frame": {}}]}}}, ["cmg"]) == []
+
+
+def test_a_motion_whose_legs_stand_still_has_no_amplitude_rather_than_an_infinite_one(tmp_path):
+    gen, held, cfg = _setup(tmp_path)
+    still = held.clips[3].motion.copy()
+    still[:, :12] = still[0, :12]
+    clip = held.clips[3]
+    frozen = type(clip)(clip.clip_id, still[:, :29], still[:, 29:], clip.command)
+    clips = ClipArrays((*held.clips[:3], frozen), held.fps, held.joint_names)
+    rows = fd_by_motion(gen, clips, [c.motion for c in clips.clips], cfg, seed=0)
+    row = next(r for r in rows if r["motion"] == clip.clip_id)
+    assert np.isnan(row["leg_amplitude"]) and row["data_leg_std"] < 1e-12

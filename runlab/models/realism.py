@@ -53,6 +53,9 @@ def split_fd(gen: Generator, clips: ClipArrays, cfg: CMGConfig, seed: int) -> FD
     return frame_fd(gen, clips, clip_rollouts(gen, clips, samples, seed), cfg, seed)
 
 
+MIN_LEG_STD = 1e-3  # rad
+
+
 def fd_by_motion(
     gen: Generator, clips: ClipArrays, trajs: list[np.ndarray], cfg: CMGConfig, seed: int
 ) -> list[dict[str, float | int | str]]:
@@ -75,7 +78,8 @@ def fd_by_motion(
         data = np.concatenate([clips.clips[k].motion[drop:] for k in own])
         made = np.concatenate([t[drop:] for t in own_t])
         cmd = np.concatenate([clips.clips[k].command[drop:] for k in own])
-        leg = LEG_JOINTS
+        data_std, made_std = data[:, LEG_JOINTS].std(0), made[:, LEG_JOINTS].std(0)
+        moving = data_std > MIN_LEG_STD  # a leg joint the data holds still has no amplitude
         without = frame_fd(gen, rest, rest_t, cfg, seed) if len(rest) else None
         rows.append(
             {
@@ -84,8 +88,12 @@ def fd_by_motion(
                 "frames": len(data),
                 "mean_vx": float(cmd[:, 0].mean()),
                 "mean_abs_wz": float(np.abs(cmd[:, 2]).mean()),
-                "data_leg_std": float(data[:, leg].std(0).mean()),
-                "leg_amplitude": float((made[:, leg].std(0) / data[:, leg].std(0)).mean()),
+                "data_leg_std": float(data_std.mean()),
+                "leg_amplitude": (
+                    float((made_std[moving] / data_std[moving]).mean())
+                    if moving.any()
+                    else float("nan")
+                ),
                 "fd_own": frechet_distance(norm.motion_np(made), norm.motion_np(data)),
                 "ratio_without": without.ratio if without else float("nan"),
                 "n_without": without.n if without else 0,
