@@ -32,6 +32,25 @@ from runlab.models.inference import CMGRuntime  # noqa: E402
 from runlab.models.moe import MoELinear  # noqa: E402
 from runlab.models.normalization import Normalizer  # noqa: E402
 
+P99_LIMIT_US = 300.0  # issue 5: one batch-1 step within 0.3 ms (p99) on one CPU thread
+BATCH1_PATHS = (  # what each batch-1 row times
+    ("batch1_model_1thread", "torch CMG forward (normalised features)"),
+    ("batch1_runtime_1thread", "torch CMGRuntime.step (scaling + state, the simulator's API)"),
+    ("batch1_onnxruntime_1thread", "exported ONNX model in onnxruntime (deployment)"),
+    ("batch1_weight_blend_1thread", "per-sample weight blending (the peer, not shipped)"),
+)
+
+
+def limit_ratios(results: dict) -> dict[str, dict[str, float | bool | str]]:
+    """Each batch-1 path's p99 as a fraction of the limit, measured in this run."""
+    out: dict[str, dict[str, float | bool | str]] = {}
+    for key, what in BATCH1_PATHS:
+        row = results.get(key)
+        if row:
+            ratio = row["p99_us"] / P99_LIMIT_US
+            out[key] = {"what": what, "p99_over_limit": ratio, "within_limit": ratio <= 1.0}
+    return out
+
 
 def _percentiles(times_ns: list[int]) -> dict[str, float]:
     us = np.asarray(times_ns) / 1e3
@@ -134,7 +153,13 @@ def main() -> int:
         "output_blend_steps_per_s": b / out_ms * 1e3,
         "max_abs_diff": diff,
     }
+    results["p99_limit_us"] = P99_LIMIT_US
+    results["batch1_vs_limit"] = limit_ratios(results)
     print(json.dumps(results, indent=2))
+    for key, row in results["batch1_vs_limit"].items():
+        verdict = "within" if row["within_limit"] else "OVER"
+        print(f"{key}: p99 = {row['p99_over_limit']:.2f} x the {P99_LIMIT_US:g} us limit "
+              f"({verdict}; {row['what']})")  # fmt: skip
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
     return 0

@@ -239,7 +239,8 @@ STAGES: tuple[Stage, ...] = (
         help="evaluate the trained generators (FD, L_rec, stability, gait) with plots and tables",
         run=_lazy("runlab.models.eval_cmg_stage:run"),
         requires=("train-cmg",),
-        configs=("cmg.toml",),
+        # No config file of its own: the run's run.json (an input) holds the config it trained
+        # with, so editing cmg.toml reruns train-cmg, not the evaluation of a given run.
         config_option="config",
         code=tuple(
             f"runlab/models/{m}.py"
@@ -324,8 +325,7 @@ STAGES: tuple[Stage, ...] = (
         name="eval-policy",
         help="evaluate the policy variants (E_qpos, E_qvel, E_vel, FD, survival) with MCAP logs",
         run=_lazy("runlab.policy.eval_stage:run"),
-        requires=("train-policy",),
-        configs=("policy.toml",),
+        requires=("train-policy",),  # its config is the run's, read from run.json
         code=tuple(f"runlab/sim/{m}.py" for m in (*_SIM_MODULES, "episode", "mcap_log"))
         + tuple(
             f"runlab/policy/{m}.py"
