@@ -32,7 +32,7 @@ from runlab.models.inference import CMGRuntime  # noqa: E402
 from runlab.models.moe import MoELinear  # noqa: E402
 from runlab.models.normalization import Normalizer  # noqa: E402
 
-P99_LIMIT_US = 300.0  # issue 5: one batch-1 step within 0.3 ms (p99) on one CPU thread
+P99_LIMIT_US = 300.0  # acceptance: one batch-1 step within 0.3 ms (p99) on one CPU thread
 BATCH1_PATHS = (  # what each batch-1 row times
     ("batch1_model_1thread", "torch CMG forward (normalised features)"),
     ("batch1_runtime_1thread", "torch CMGRuntime.step (scaling + state, the simulator's API)"),

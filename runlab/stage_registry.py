@@ -239,25 +239,34 @@ STAGES: tuple[Stage, ...] = (
         help="evaluate the trained generators (FD, L_rec, stability, gait) with plots and tables",
         run=_lazy("runlab.models.eval_cmg_stage:run"),
         requires=("train-cmg",),
-        # No config file of its own: the run's run.json (an input) holds the config it trained
-        # with, so editing cmg.toml reruns train-cmg, not the evaluation of a given run.
+        # No CMG config of its own: the run's run.json (an input) holds the config it trained
+        # with, so editing cmg.toml reruns train-cmg, not the evaluation of a given run. The
+        # simulator's gains and randomisation count: the feasibility section runs them.
         config_option="config",
-        code=tuple(
-            f"runlab/models/{m}.py"
-            for m in (
-                "eval_cmg",
-                "realism",
-                "metrics",
-                "gait_metrics",
-                "stance",
-                "stability",
-                "gait_speed",
-                "rollout",
-                "report",
-                "plots",
-                "eval_cmg_stage",
-            )
+        code=(
+            *(
+                f"runlab/models/{m}.py"
+                for m in (
+                    "eval_cmg",
+                    "realism",
+                    "metrics",
+                    "gait_metrics",
+                    "stance",
+                    "stability",
+                    "gait_speed",
+                    "rollout",
+                    "report",
+                    "plots",
+                    "eval_cmg_stage",
+                )
+            ),
+            # the zero-residual feasibility section runs the policy simulator
+            *(
+                f"runlab/sim/{m}.py"
+                for m in ("feasibility", "feasibility_report", "model", "actuators", "config")
+            ),
         ),
+        configs=("sim/g1.toml", "sim/randomization.toml"),
         options=(
             JSON,
             Option("--run", "train-cmg run folder or name (default: the last train-cmg run)"),

@@ -201,3 +201,37 @@ def test_a_bad_ik_setting_stops_the_batch_once_and_leaves_the_store_as_it_was(tm
     with pytest.raises(ConfigError, match="matches no G1 joint"):  # before any clip is solved
         run_retarget(src, store, bad, models, True, progress=False)
     assert ClipStore(store).latest_version() == 0
+
+
+def _com_margins(result, g1, hull_shrink: float) -> np.ndarray:
+    """Pinocchio CoM against the shrunk double-support polygon of the soles, per double-support
+    frame (m, positive inside): the check is independent of the IK's MuJoCo CoM."""
+    import pinocchio as pin
+
+    from runlab.pipeline.support import convex_hull, shrink, signed_distance
+    from runlab.robot import qpos_to_pinocchio
+
+    model = g1.pin_model
+    data = model.createData()
+    qpos = np.c_[result.motion.root_pos, result.motion.root_quat, result.motion.joint_pos]
+    out = []
+    for t in np.flatnonzero(result.contacts.all(axis=1)):
+        com = pin.centerOfMass(model, data, qpos_to_pinocchio(qpos[t]))
+        soles = result.kinematics.sole_points[t].reshape(-1, 3)[:, :2]
+        out.append(signed_distance(com[:2], shrink(convex_hull(soles), hull_shrink)))
+    return np.array(out)
+
+
+def test_com_task_keeps_the_standing_com_over_the_support(small_data, config, g1):
+    """In double support the CoM task moves the retargeted CoM (Pinocchio's, independent of the
+    IK's MuJoCo CoM) toward the centre of the support polygon; without it the standing CoM sits
+    4.8 cm from the heel edge, which is where a PD-held G1 tips over."""
+    human = _human(small_data, "stand_walk_stand", config, 2.0)
+    with_com = retarget_human(human, config, g1, ClipIK(config, g1))
+    off = load_retarget_config(overrides={"ik.com": {"cost": 0.0, "support_shrink": 0.3}})
+    without = retarget_human(human, off, g1, ClipIK(off, g1))
+    on, free = _com_margins(with_com, g1, 1.0), _com_margins(without, g1, 1.0)
+    assert len(on) > 50
+    assert np.percentile(on, 5) > 0.055  # at least 5.5 cm inside the support polygon
+    assert np.median(on) > np.median(free) + 0.01
+    assert with_com.metrics["keypoint_error_feet_pelvis_mm"] < 10.0

@@ -3,6 +3,8 @@ scaling and clipping, latency, determinism."""
 
 from __future__ import annotations
 
+import math
+
 import mujoco
 import numpy as np
 import pytest
@@ -27,11 +29,12 @@ def test_model_has_the_gains_table_and_the_paper_rates(sim_model):
     assert m.opt.timestep == pytest.approx(0.005) and CFG.decimation == 4
     assert CFG.control_dt == pytest.approx(0.02)
     knee = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, "left_knee_joint")
-    # kp = armature·(2π·10)², kd = 2·2·armature·2π·10 (G1.md: 99.10 / 6.309)
-    assert m.actuator_gainprm[knee, 0] == pytest.approx(99.10, abs=0.01)
-    assert -m.actuator_biasprm[knee, 2] == pytest.approx(6.309, abs=0.001)
+    # kp = armature·(2π·30)², kd = 2·1·armature·2π·30 (assets/sim/g1.toml: 30 Hz, ζ = 1)
+    assert m.actuator_gainprm[knee, 0] == pytest.approx(0.0251 * (2 * math.pi * 30) ** 2, rel=1e-3)
+    assert -m.actuator_biasprm[knee, 2] == pytest.approx(2 * 0.0251 * 2 * math.pi * 30, rel=1e-3)
     assert m.actuator_forcerange[knee].tolist() == [-139.0, 139.0]
     wrist = list(sim_model.g1.joint_names).index("left_wrist_pitch_joint")
+    # the action scale is taken at action_scale_hz = 10, not at the gains' 30 Hz
     assert sim_model.actuation.action_scale[wrist] == pytest.approx(0.075, abs=1e-3)
     assert m.nmesh == 0  # the simulator carries no visual meshes
 

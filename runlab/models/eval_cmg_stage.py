@@ -38,11 +38,11 @@ def selection_info(cfg: Any) -> dict[str, Any]:
     }
 
 
-FD_RATIO_LIMIT = 3.0  # issue 5: FD_frame within 3x its floor (seed mean)
+FD_RATIO_LIMIT = 3.0  # acceptance: FD_frame within 3x its floor (seed mean)
 
 
 def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
-    """The acceptance checks of issue 5, on the CMG's seed means."""
+    """The acceptance checks of the CMG, on its seed means."""
     if "cmg" not in results["generators"]:
         return []
     agg = results["generators"]["cmg"]["aggregate"]
@@ -103,6 +103,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     from runlab.models.store_adapter import load_store_split
     from runlab.models.train_cmg_stage import parse_seeds
     from runlab.robot import load_g1
+    from runlab.sim.config import load_sim_config
+    from runlab.sim.feasibility_report import prior_feasibility
 
     started = time.time()
     run_dir = find_run(ctx)
@@ -127,6 +129,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     wanted = parse_seeds(opts.get("seeds"))
     per_kind: dict[str, list[dict[str, Any]]] = {}
     ramps: dict[str, Any] = {}
+    feasibility: dict[str, Any] = {}
     for entry in info["generators"]:
         if wanted and entry["seed"] not in wanted:
             continue
@@ -136,6 +139,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
             {"seed": entry["seed"], "epoch": gen.meta.get("epoch"), **metrics}
         )
         ramps.setdefault(entry["kind"], arrays["ramp"])
+        if entry["kind"] == "cmg":
+            feasibility[str(entry["seed"])] = prior_feasibility(gen, load_sim_config())
     out = runs_dir(ctx.data_root, "eval-cmg") / info["run"]
     results: dict[str, Any] = {
         "stage": "eval-cmg",
@@ -152,6 +157,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         "reference_gait": ref.gait,
         "overrides": list(opts.get("set") or []),
         "selection": selection_info(cfg),
+        "feasibility": feasibility,
     }
     results["checks"] = checks(results)
     results["plots"] = write_plots(results, ramps, out / "plots")

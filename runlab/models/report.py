@@ -152,6 +152,19 @@ def motion_table(results: dict[str, Any], kinds: list[str]) -> list[str]:
     return lines
 
 
+def feasibility_section(per_seed: dict[str, Any]) -> list[str]:
+    """The residual policy's starting point: the policy simulator's PD controller tracking each
+    CMG seed with zero residual (runlab/sim/feasibility.py)."""
+    from runlab.sim.feasibility_report import prior_markdown
+
+    if not per_seed:
+        return []
+    lines = ["", "## Zero-residual feasibility (the residual policy's starting point)", ""]
+    for seed in sorted(per_seed, key=int):
+        lines += [f"CMG seed {seed}:", "", *prior_markdown(per_seed[seed]), ""]
+    return lines
+
+
 def markdown(results: dict[str, Any]) -> str:
     kinds = sorted(results["generators"], key=lambda k: (k != "cmg", k))
     lines = [
@@ -201,11 +214,12 @@ def markdown(results: dict[str, Any]) -> str:
         f"Reference walk-run transition: {ref['transition_speed']:.2f} m/s (fixed-base "
         f"estimator), {ref['transition_speed_source']:.2f} m/s (source contacts).",
         "",
-        "## Checks (issue 5)",
+        "## Checks",
         "",
     ]
     for c in results["checks"]:
         lines.append(f"- [{'x' if c['ok'] else ' '}] {c['name']}: {c['detail']}")
+    lines += feasibility_section(results.get("feasibility") or {})
     lines += [
         "",
         "Definitions: docs/METRICS.md. Duty factor and implied speed of generated motion come "

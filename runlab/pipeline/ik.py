@@ -1,8 +1,9 @@
 """Whole-clip inverse kinematics of the G1 with mink.
 
-Frame tasks on the mapped bodies, a posture task toward the default pose, configuration and
-velocity limits, collision avoidance between the legs and between the arms and the torso; each
-frame starts from the previous solution and iterates until the step is below a tolerance.
+Frame tasks on the mapped bodies, a posture task toward the default pose, a centre-of-mass task
+that keeps the CoM over the support polygon of the feet in contact, configuration and velocity
+limits, collision avoidance between the legs and between the arms and the torso; each frame
+starts from the previous solution and iterates until the step is below a tolerance.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from scipy.spatial.transform import Rotation
 from runlab.config import ConfigError
 from runlab.pipeline.ik_limits import FloorLimit, StepCollisionAvoidanceLimit
 from runlab.pipeline.retarget_config import RetargetConfig
+from runlab.pipeline.support import convex_hull, nearest_inside, shrink
 from runlab.pipeline.targets import IKTargets
 from runlab.robot import G1, match_joints, resolve_model_path
 
@@ -87,6 +89,47 @@ class ClipIK:
         self.feet = {
             b.foot: i for i, b in enumerate(config.bodies[j] for j in self.active) if b.foot
         }
+        com = cfg.get("com", {"cost": 0.0})
+        self.com_cost = float(com.get("cost", 0.0))
+        self.com_shrink = float(com.get("support_shrink", 0.5))
+        if self.com_cost < 0 or not 0.0 <= self.com_shrink <= 1.0:
+            raise ConfigError(
+                f"[ik.com] cost must be >= 0 and support_shrink in [0, 1], got {com!r}"
+            )
+        self.com = mink.ComTask(cost=[self.com_cost, self.com_cost, 0.0])
+        self.sole = {
+            side: (
+                mujoco.mj_name2id(
+                    self.model, mujoco.mjtObj.mjOBJ_BODY, g1.key_bodies[f"{side}_ankle"]
+                ),
+                np.asarray(g1.sole_points[side], dtype=np.float64),
+            )
+            for side in ("left", "right")
+        }
+
+    def support_points(self, contact: np.ndarray) -> np.ndarray:
+        """World xy of the sole points of the feet in ``contact`` (left, right) now, (K, 2)."""
+        data = self.configuration.data
+        pts = [
+            data.xpos[bid] + points @ data.xmat[bid].reshape(3, 3).T
+            for (bid, points), down in zip(self.sole.values(), contact, strict=True)
+            if down
+        ]
+        return np.concatenate(pts)[:, :2] if pts else np.zeros((0, 2))
+
+    def _com_target(self, contact: np.ndarray) -> bool:
+        """Aim the CoM task at the nearest point of the shrunk support polygon of both feet;
+        False outside double support or when the task is off. Only double support: in single
+        support and flight a walking or running CoM is ahead of or behind the stance foot by
+        design (up to 27 cm at touchdown in the running fixtures), which a static criterion
+        would flatten out of the gait."""
+        if self.com_cost == 0.0 or not contact.all():
+            return False
+        hull = shrink(convex_hull(self.support_points(contact)), self.com_shrink)
+        com = self.configuration.data.subtree_com[1].copy()
+        com[:2] = nearest_inside(com[:2], hull)
+        self.com.set_target(com)
+        return True
 
     def _too_close(self) -> bool:
         bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
@@ -131,8 +174,9 @@ class ClipIK:
             budget = cfg["max_iterations"] * (5 if t == 0 else 1)
             for it in range(budget):
                 tic = time.perf_counter()
+                frame_tasks = [*tasks, self.com] if self._com_target(targets.contacts[t]) else tasks
                 try:
-                    v = mink.solve_ik(self.configuration, tasks, dt, cfg["solver"],
+                    v = mink.solve_ik(self.configuration, frame_tasks, dt, cfg["solver"],
                                       damping=cfg["damping"], limits=self.limits)  # fmt: skip
                 except mink.NoSolutionFound as exc:
                     raise IKDivergedError(f"frame {t}: QP infeasible ({exc})") from exc

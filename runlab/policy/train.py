@@ -79,6 +79,10 @@ def quick_check(
     }
 
 
+class WallTimeReached(Exception):
+    """Raised from the iteration callback when ``train.max_wall_s`` is spent (checkpoint saved)."""
+
+
 def train_variant(
     pcfg: PolicyConfig,
     sim_cfg: SimConfig,
@@ -148,6 +152,7 @@ def train_variant(
         samples = int(pcfg.raw["runner"]["num_steps_per_env"]) * env.num_envs
         started = time.perf_counter() - float(state["wall_s"])
         save_every = int(t["save_interval"])
+        max_wall = float(t.get("max_wall_s", 0.0) or 0.0)  # 0: train all iterations
 
         def on_iteration(r, it: int, loss: dict, stats: dict) -> None:
             finished, env.finished = env.finished, []
@@ -177,17 +182,25 @@ def train_variant(
                     "loss": {k: float(v) for k, v in loss.items()},
                 }
             )
-            if (it + 1) % save_every == 0 or it + 1 == total:
+            out_of_time = max_wall > 0 and wall >= max_wall
+            if (it + 1) % save_every == 0 or it + 1 == total or out_of_time:
                 save_checkpoint(ckpt, r, env, {"variant": variant_name})
                 _write_json(history_path, state)
             if progress is not None and task is not None:
                 progress.update(task, completed=it + 1)
+            if out_of_time:
+                raise WallTimeReached(f"{wall:.0f} s")
 
         runner.iteration_callbacks.append(on_iteration)
         _split_threads(runner, int(t["torch_threads"]), int(envc.get("collect_torch_threads", 1)))
         if total > done:
-            with contextlib.redirect_stdout(log):
-                runner.learn(total - done)
+            try:
+                with contextlib.redirect_stdout(log):
+                    runner.learn(total - done)
+            except WallTimeReached:
+                pass
+        if state["history"]:  # fewer than planned when the wall-time budget ran out
+            total = state["history"][-1]["iteration"] + 1
         trained = check("trained")
         onnx = export_policy(runner, out)
         result = {

@@ -25,7 +25,7 @@ from runlab.sim.commands import CommandSampler
 from runlab.sim.config import SimConfig
 from runlab.sim.curriculum import CommandCurriculum, CurriculumConfig
 from runlab.sim.gait_start import GaitBank, GaitStartConfig
-from runlab.sim.model import SimModel, build_sim_model
+from runlab.sim.model import SimModel, build_sim_model, lowest_foot_point
 from runlab.sim.observations import ObservationInputs, actor_observation, critic_observation
 from runlab.sim.randomization import sample_params
 from runlab.sim.rewards import (
@@ -58,18 +58,6 @@ class StepRecord:
     terms: dict[str, torch.Tensor] = field(default_factory=dict)
     terminated: torch.Tensor | None = None
     time_out: torch.Tensor | None = None
-
-
-def lowest_foot_point(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> float:
-    """Height of the lowest point of the feet's capsules/spheres after ``mj_forward``."""
-    low = np.inf
-    for g in geoms:
-        z, r = data.geom_xpos[g, 2], model.geom_size[g, 0]
-        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
-            axis_z = data.geom_xmat[g].reshape(3, 3)[2, 2]
-            z -= abs(axis_z) * model.geom_size[g, 1]
-        low = min(low, z - r)
-    return float(low)
 
 
 class G1Env(VecEnv):

@@ -143,3 +143,15 @@ def build_sim_model(cfg: SimConfig) -> SimModel:
         foot_geoms=foot_geoms,
         nominal_mass=float(model.body_mass.sum()),
     )
+
+
+def lowest_foot_point(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray) -> float:
+    """Height of the lowest point of the feet's capsules/spheres after ``mj_forward``."""
+    low = np.inf
+    for g in geoms:
+        z, r = data.geom_xpos[g, 2], model.geom_size[g, 0]
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            axis_z = data.geom_xmat[g].reshape(3, 3)[2, 2]
+            z -= abs(axis_z) * model.geom_size[g, 1]
+        low = min(low, z - r)
+    return float(low)

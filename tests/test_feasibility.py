@@ -1,0 +1,98 @@
+"""The zero-residual feasibility check: a model that must stand, one that must fall, references
+from a generator and from clips, and the gains table it chose."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from runlab.robot import load_g1
+from runlab.sim.config import load_sim_config
+from runlab.sim.feasibility import (
+    clip_references,
+    cmg_references,
+    commanded_displacement,
+    constant_references,
+    track_references,
+)
+from runlab.sim.feasibility_report import prior_feasibility, prior_markdown
+
+NOMINAL = ["randomization.enabled=false"]
+
+
+@pytest.fixture(scope="module")
+def default_pose() -> np.ndarray:
+    return np.r_[load_g1().default_qpos("default")[7:], np.zeros(29)]
+
+
+def test_the_chosen_gains_hold_the_default_pose(default_pose):
+    cfg = load_sim_config(NOMINAL)
+    res = track_references(cfg, constant_references(default_pose, 1, 251))
+    assert not res.fell[0] and res.time_to_fall[0] == pytest.approx(5.0)
+    assert res.tracking_error[0] < 0.05
+    assert np.linalg.norm(res.drift_xy[0]) < 0.1
+
+
+def test_armature_gains_cannot_hold_any_pose(default_pose):
+    """At 10 Hz the two ankles give 57 N·m/rad against the ≈ 220 N·m/rad the body needs."""
+    cfg = load_sim_config([*NOMINAL, "sim.actuation.natural_frequency_hz=10"])
+    res = track_references(cfg, constant_references(default_pose, 1, 251))
+    assert res.fell[0] and 0.5 < res.time_to_fall[0] < 3.0
+    assert np.linalg.norm(res.drift_xy[0]) > 0.2
+
+
+def test_a_reference_that_kicks_a_leg_out_falls(default_pose):
+    """A leg swung far out sideways while standing: the PD follows it and the robot topples."""
+    cfg = load_sim_config(NOMINAL)
+    g1 = load_g1()
+    ref = constant_references(default_pose, 1, 151)
+    hip_roll = g1.joint_names.index("left_hip_roll_joint")
+    ref[0, 10:, hip_roll] = np.minimum(g1.upper[hip_roll], 1.5)
+    res = track_references(cfg, ref)
+    assert res.fell[0]
+
+
+def test_action_scale_is_separate_from_kp():
+    from runlab.sim.model import build_sim_model
+
+    stiff = build_sim_model(load_sim_config())
+    soft = build_sim_model(load_sim_config(["sim.actuation.natural_frequency_hz=10"]))
+    assert np.allclose(stiff.actuation.kp, 9.0 * soft.actuation.kp)
+    assert np.allclose(stiff.actuation.action_scale, soft.actuation.action_scale)
+    coupled = build_sim_model(load_sim_config(["sim.actuation.action_scale_hz=30"]))
+    assert np.allclose(coupled.actuation.action_scale, soft.actuation.action_scale / 9.0)
+
+
+def test_generator_references_start_standing_and_report_per_command(tiny_generator):
+    cfg = load_sim_config(["sim.episode.length_s=1.0"])
+    cmd = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    refs = cmg_references(tiny_generator, cmd, 11)
+    assert refs.shape == (2, 11, 58)
+    assert np.allclose(refs[:, 0], tiny_generator.standing.double().numpy(), atol=1e-6)
+    out = prior_feasibility(tiny_generator, cfg, tuple(map(tuple, cmd)), draws=2)
+    assert [r["n"] for r in out["rows"]] == [1, 1, 2, 2]
+    assert all(0.0 < r["time_to_fall_s"] <= 1.0 for r in out["rows"])
+    assert len(prior_markdown(out)) == 4 + len(out["rows"])
+
+
+def test_commanded_displacement_follows_the_arc():
+    xy = commanded_displacement(np.array([[1.0, 0.0, 0.0], [1.0, 0.0, np.pi / 2]]), 1.0)
+    assert xy[0] == pytest.approx([1.0, 0.0])
+    r = 1.0 / (np.pi / 2)  # quarter circle of radius v/ω
+    assert xy[1] == pytest.approx([r, r])
+
+
+def test_clip_references_start_from_the_clip_root(default_pose):
+    t = 20
+    q = np.repeat(default_pose[None, :29], t, 0)
+    qd = np.zeros((t, 29))
+    yaw = np.pi / 2  # heading +y: the walk along world y is straight ahead
+    pos = np.c_[np.zeros(t), np.linspace(0, 0.38, t), np.full(t, 0.76)]
+    quat = np.tile([np.cos(yaw / 2), 0, 0, np.sin(yaw / 2)], (t, 1))
+    refs, lengths, xy, base = clip_references([q, q[:10]], [qd, qd[:10]], [pos, pos[:10]],
+                                              [quat, quat[:10]], 50.0)  # fmt: skip
+    assert refs.shape == (2, t, 58) and lengths.tolist() == [t, 10]
+    assert np.allclose(refs[1, 10:, :29], q[9])  # a short clip holds its last pose
+    assert xy[0] == pytest.approx([0.38, 0.0], abs=1e-9)
+    assert base.quat[0] == pytest.approx([1, 0, 0, 0], abs=1e-9)  # yaw removed
+    assert base.velocity[0, :2] == pytest.approx([1.0, 0.0], abs=1e-9)
