@@ -12,6 +12,7 @@ import torch
 
 from runlab.sim.config import load_sim_config
 from runlab.sim.env import G1Env
+from runlab.sim.model import build_sim_model
 from runlab.sim.observations import ACTOR_GROUPS, CRITIC_EXTRA_GROUPS, JOINT_VEL_SCALE, layout
 from runlab.sim.physics_cpu import CpuPhysics
 from runlab.sim.randomization import nominal_params, sample_params
@@ -160,10 +161,12 @@ def test_same_seed_same_rollout(tiny_generator, sim_model):
     torch.testing.assert_close(runs[0], runs[1], rtol=0, atol=0)
 
 
-def test_falls_terminate_and_reset_only_those_envs(tiny_generator, sim_model):
-    env = make_env(tiny_generator, sim_model, n=2)
+def test_falls_terminate_and_reset_only_those_envs(tiny_generator):
+    # At 10 Hz gains no pose stands (tests/test_feasibility.py): a fall within seconds
+    soft = CFG.with_overrides(["sim.actuation.natural_frequency_hz=10"])
+    env = make_env(tiny_generator, build_sim_model(soft), n=2, cfg=soft)
     fell = False
-    for _ in range(200):  # zero residual on an untrained prior: the robot falls within seconds
+    for _ in range(200):
         _, _, dones, extras = env.step(torch.zeros((2, 29)))
         if dones.any():
             fell = True

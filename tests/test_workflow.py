@@ -161,12 +161,14 @@ def test_a_given_upstream_run_is_read_as_it_is(tmp_path):
     by_name = StageContext(tmp_path, {"run": "probe"})
     assert get_stage("eval-cmg").inputs(by_name) == [run / "run.json"]
     # The evaluations read the config recorded in run.json: cmg.toml / policy.toml are not theirs
-    # (editing them retrains; it must not re-evaluate a given, unchanged run) ...
-    assert get_stage("eval-cmg").settings(by_name) == {}
+    # (editing them retrains; it must not re-evaluate a given, unchanged run); eval-cmg's
+    # feasibility section runs the policy simulator, so the simulator's gains are ...
+    sim_files = ["sim/g1.toml", "sim/randomization.toml"]
+    assert sorted(get_stage("eval-cmg").settings(by_name)) == sim_files
     assert get_stage("eval-policy").settings(StageContext(tmp_path, {"run": str(run)})) == {}
-    # ... but a config passed for its [eval] section is one
+    # ... and a config passed for its [eval] section is one
     chosen = StageContext(tmp_path, {"run": "probe", "config": "cmg_large.toml"})
-    assert list(get_stage("eval-cmg").settings(chosen)) == ["cmg_large.toml"]
+    assert sorted(get_stage("eval-cmg").settings(chosen)) == sorted([*sim_files, "cmg_large.toml"])
 
 
 def test_a_missing_run_is_one_clear_message_not_a_traceback(tmp_path):
