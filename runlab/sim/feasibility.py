@@ -212,12 +212,13 @@ def cmg_references(
     return out
 
 
-def commanded_displacement(commands: np.ndarray, seconds: float) -> np.ndarray:
+def commanded_displacement(commands: np.ndarray, seconds: float | np.ndarray) -> np.ndarray:
     """(N, 2) where a base moving at the command (vx, vy, ωz) from heading 0 ends after
-    ``seconds`` (the arc of a turn), for the drift error of CMG references."""
+    ``seconds`` (one value, or one per command; the arc of a turn), for the drift error of CMG
+    references."""
     c = np.asarray(commands, dtype=np.float64)
     vx, vy, wz = c[:, 0], c[:, 1], c[:, 2]
-    t = seconds
+    t = np.asarray(seconds, dtype=np.float64)
     small = np.abs(wz) < 1e-6
     w = np.where(small, 1.0, wz)
     sin_t, cos_t = np.sin(w * t), np.cos(w * t)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -57,8 +58,10 @@ def prior_feasibility(
         k = draws if rnd else 1
         batch = np.repeat(cmd, k, axis=0)
         refs = cmg_references(generator, batch, steps, seed=seed)
-        want = commanded_displacement(batch, (steps - 1) * cfg.control_dt)
-        res = track_references(cfg, refs, want, randomize=rnd, seed=seed)
+        res = track_references(cfg, refs, randomize=rnd, seed=seed)
+        # drift against where the command would have taken the base by the time it fell
+        want = commanded_displacement(batch, res.time_to_fall)
+        res = replace(res, reference_xy=want)
         for c in range(len(cmd)):
             idx = np.arange(c * k, (c + 1) * k)
             worst = idx[np.argmin(res.time_to_fall[idx])]
