@@ -55,11 +55,12 @@ def test_a_reference_that_kicks_a_leg_out_falls(default_pose):
 def test_action_scale_is_separate_from_kp():
     from runlab.sim.model import build_sim_model
 
-    stiff = build_sim_model(load_sim_config())
-    soft = build_sim_model(load_sim_config(["sim.actuation.natural_frequency_hz=10"]))
+    at = "sim.actuation.action_scale_hz="
+    stiff = build_sim_model(load_sim_config([f"{at}10"]))
+    soft = build_sim_model(load_sim_config(["sim.actuation.natural_frequency_hz=10", f"{at}10"]))
     assert np.allclose(stiff.actuation.kp, 9.0 * soft.actuation.kp)
     assert np.allclose(stiff.actuation.action_scale, soft.actuation.action_scale)
-    coupled = build_sim_model(load_sim_config(["sim.actuation.action_scale_hz=30"]))
+    coupled = build_sim_model(load_sim_config([f"{at}30"]))
     assert np.allclose(coupled.actuation.action_scale, soft.actuation.action_scale / 9.0)
 
 

@@ -35,8 +35,8 @@ def test_model_has_the_gains_table_and_the_paper_rates(sim_model):
     assert -m.actuator_biasprm[knee, 2] == pytest.approx(2 * 0.0251 * 2 * math.pi * 30, rel=1e-3)
     assert m.actuator_forcerange[knee].tolist() == [-139.0, 139.0]
     wrist = list(sim_model.g1.joint_names).index("left_wrist_pitch_joint")
-    # the action scale is taken at action_scale_hz = 10, not at the gains' 30 Hz
-    assert sim_model.actuation.action_scale[wrist] == pytest.approx(0.075, abs=1e-3)
+    # 0.25·effort/kp at action_scale_hz = 30: 0.075 rad at 10 Hz, nine times less at 30 Hz
+    assert sim_model.actuation.action_scale[wrist] == pytest.approx(0.075 / 9, abs=2e-4)
     assert m.nmesh == 0  # the simulator carries no visual meshes
 
 
@@ -74,7 +74,7 @@ def test_residual_is_scaled_per_joint_and_clipped_to_limits(tiny_generator, sim_
     env = make_env(tiny_generator, sim_model, n=2)
     ref = env.ref[:, :29].clone()
     a = torch.zeros((2, 29))
-    a[0, 3] = 0.5  # left knee: 0.5 · 0.351 rad
+    a[0, 3] = 0.5  # left knee: 0.5 · its action scale
     a[1] = 1e6  # clipped to ±10 then to the joint limits
     env.step(a)
     target = env.last_record.joint_target
@@ -83,7 +83,8 @@ def test_residual_is_scaled_per_joint_and_clipped_to_limits(tiny_generator, sim_
     torch.testing.assert_close(target[0], torch.clamp(expect, env.lower, env.upper))
     clipped = torch.clamp(ref[1] + 10.0 * env.action_scale, env.lower, env.upper)
     torch.testing.assert_close(target[1], clipped)
-    assert (target[1] == env.upper).sum() >= 20  # most joints hit their upper limit
+    assert (target[1] >= torch.minimum(ref[1], env.upper)).all()  # every joint pushed up ...
+    assert (target[1] <= env.upper).all()  # ... and never past its limit
     env.close()
 
     direct = make_env(tiny_generator, sim_model, Variant("d", residual=False), n=1)
