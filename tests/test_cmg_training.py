@@ -283,3 +283,19 @@ def test_a_late_long_rollout_start_leaves_the_earlier_epochs_as_they_were(tmp_pa
     assert ["train_long" in row for row in late.history] == [False, False, True]
     with pytest.raises(ConfigError, match="start_epoch"):
         load_cmg_config("cmg.toml", ["train.long_rollout.start_epoch=0"])
+
+
+def test_standing_anchor_adds_a_still_clip_under_the_zero_command():
+    from runlab.models.config import config_from_raw
+    from runlab.models.train_cmg import with_standing_anchor
+
+    data = synthetic_clips(n_clips=2, duration=2.0)
+    standing = data.clips[0].motion[0]
+    anchored = with_standing_anchor(data, standing, 1.5)
+    assert len(anchored) == len(data) + 1
+    clip = anchored.clips[-1]
+    assert clip.frames == round(1.5 * data.fps)
+    assert np.allclose(clip.joint_pos, standing[:29]) and not clip.joint_vel.any()
+    assert not clip.command.any()
+    with pytest.raises(ConfigError, match="standing_anchor_s"):
+        config_from_raw({"train": {"standing_anchor_s": -1.0}})

@@ -67,6 +67,10 @@ def test_observation_layout_and_asymmetry(tiny_generator, sim_model):
     prior_free = make_env(tiny_generator, sim_model, Variant("p", use_cmg=False, residual=False))
     assert prior_free.get_observations()["critic"].shape == (3, a_len + 3)  # + base velocity only
     assert {"qpos", "qvel"}.isdisjoint(prior_free.reward_spec_active())
+    # w/o CMG starts in the default pose, never mid-stride; its CMG only supplies E_qpos's q_ref
+    q0 = prior_free.physics.read().qpos[:, 7:]
+    torch.testing.assert_close(q0, prior_free.q_default.expand_as(q0), atol=1e-3, rtol=0)
+    assert prior_free.gait_bank is None
     prior_free.close()
 
 

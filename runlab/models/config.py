@@ -123,6 +123,7 @@ class TrainConfig:
     grad_clip: float = 1.0
     input_noise: float = 0.02  # Gaussian std on the motion input, z units
     ema_decay: float = 0.0  # validate and export a moving average of the weights (0: off)
+    standing_anchor_s: float = 0.0  # a training clip of the standing frame held still (0: off)
     val_windows: int = 512
     threads: int = 2
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
@@ -259,6 +260,8 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
             f"{where} [train.sampler] feature must be one of {SAMPLER_FEATURES}, "
             f"not {cfg.train.sampler.feature!r}"
         )
+    if cfg.train.standing_anchor_s < 0:
+        raise ConfigError(f"{where} [train] standing_anchor_s must be >= 0")
     if not 0.0 <= cfg.train.ema_decay < 1.0:
         raise ConfigError(f"{where} [train] ema_decay must be in [0, 1), got {cfg.train.ema_decay}")
     sel = cfg.train.selection

@@ -24,7 +24,15 @@ from torch import nn
 
 from runlab.models.checkpoint import Generator, build_model
 from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, section_dict
-from runlab.models.data import DataError, Split, Windows, make_windows
+from runlab.models.data import (
+    NUM_JOINTS,
+    Clip,
+    ClipArrays,
+    DataError,
+    Split,
+    Windows,
+    make_windows,
+)
 from runlab.models.ema import WeightAverage
 from runlab.models.gait_speed import gait_speed
 from runlab.models.joint_range import z_bounds
@@ -109,6 +117,25 @@ def standing_frame(split: Split) -> np.ndarray:
     return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)])
 
 
+def with_standing_anchor(train: ClipArrays, standing: np.ndarray, seconds: float) -> ClipArrays:
+    """The training clips plus one clip of ``standing`` held still under the zero command.
+
+    The data's near-zero commands are mostly the moments around starts and stops, where the feet
+    still step; without an anchor the generator learns to step at (0, 0, 0) and its reference
+    cannot be held by the policy's PD controller with a zero residual
+    (runlab/sim/feasibility.py). The anchor makes the standing frame a fixed point."""
+    n = max(2, round(seconds * train.fps))
+    q = np.repeat(np.asarray(standing[:NUM_JOINTS], dtype=np.float64)[None], n, axis=0)
+    anchor = Clip(
+        "standing-anchor",
+        q,
+        np.zeros_like(q),
+        np.zeros((n, 3)),
+        np.ones((n, 2)),
+    )
+    return ClipArrays((*train.clips, anchor), train.fps, train.joint_names, train.source)
+
+
 def window_feature(windows: Windows, feature: str) -> np.ndarray:
     """Per window, the mean of what the sampler balances: planar speed, vx, or gait speed
     |(vx, vy, r ωz)| (runlab.models.gait_speed). Planar speed files turning in place
@@ -189,7 +216,11 @@ class Trainer:
         )
         self.standing = torch.tensor(standing_frame(split), dtype=torch.float32)
         self.joint_names = split.train.joint_names
-        self.train_w = make_windows(split.train, tc.rollout + 1)
+        train = split.train
+        if tc.standing_anchor_s > 0:
+            anchor = self.standing.double().numpy()
+            train = with_standing_anchor(train, anchor, tc.standing_anchor_s)
+        self.train_w = make_windows(train, tc.rollout + 1)
         self.val_clips = split.val
         self.val_w = make_windows(split.val, tc.rollout + 1)
         self.train_m, self.train_c = self._scaled(self.train_w)

@@ -122,7 +122,14 @@ class G1Env(VecEnv):
         self.min_height = float(episode["min_base_height"])
         self.min_up = float(np.cos(np.deg2rad(episode["max_tilt_deg"])))
         self._spawn_data = mujoco.MjData(self.sim.model)
-        self.start_qpos, self.start_qvel = self._standing_state(standing)
+        # Without the prior the robot starts in the default pose (the CMG still runs from its
+        # standing frame, only for the reference that E_qpos is measured against).
+        robot_start = (
+            standing
+            if variant.use_cmg
+            else torch.as_tensor(np.r_[g1.default_qpos("default")[7:], np.zeros(29)]).float()
+        )
+        self.start_qpos, self.start_qvel = self._standing_state(robot_start)
         self.start_motion = standing.to(dev)
         self.gait_start = GaitStartConfig.from_dict(episode.get("gait_start"))
         self.gait_bank = (
@@ -134,7 +141,7 @@ class G1Env(VecEnv):
                 self.control_dt,
                 seed=seed,
             )
-            if generator is not None and self.gait_start.fraction > 0
+            if generator is not None and variant.use_cmg and self.gait_start.fraction > 0
             else None
         )
         # buffers
