@@ -144,7 +144,13 @@ STAGES: tuple[Stage, ...] = (
         help="classify, filter and mirror the retargeted clips; smooth command labels; histograms",
         run=_lazy("runlab.pipeline.curate_stage:run"),
         requires=("retarget",),
-        configs=("curate.toml", "store.toml", "robot/g1.toml"),
+        configs=(
+            "curate.toml",
+            "store.toml",
+            "robot/g1.toml",
+            "sim/g1.toml",  # the feasibility check runs the policy simulator
+            "sim/randomization.toml",
+        ),
         code=(
             *(
                 f"runlab/pipeline/{m}.py"
@@ -156,8 +162,10 @@ STAGES: tuple[Stage, ...] = (
                     "curation_gait",
                     "curation_reject",
                     "curation_mirror",
+                    "curation_feasibility",
                 )
             ),
+            *(f"runlab/sim/{m}.py" for m in ("feasibility", "model", "actuators", "config")),
             *(f"runlab/datasets/{m}.py" for m in ("commit", "stats", "schema", "histograms")),
         ),
         options=(

@@ -97,3 +97,33 @@ def test_clip_references_start_from_the_clip_root(default_pose):
     assert xy[0] == pytest.approx([0.38, 0.0], abs=1e-9)
     assert base.quat[0] == pytest.approx([1, 0, 0, 0], abs=1e-9)  # yaw removed
     assert base.velocity[0, :2] == pytest.approx([1.0, 0.0], abs=1e-9)
+
+
+def _standing_clip(q: np.ndarray, seconds: float = 2.0, fps: float = 50.0) -> dict:
+    n = round(seconds * fps)
+    return {
+        "joint_pos": np.repeat(q[None, :29], n, 0),
+        "joint_vel": np.zeros((n, 29)),
+        "root_pos": np.tile([0.0, 0.0, 0.76], (n, 1)),
+        "root_quat": np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)),
+        "contact": np.ones((n, 2)),
+    }
+
+
+def test_curation_rejects_a_standing_start_the_controller_cannot_hold(default_pose):
+    from runlab.pipeline.curation_feasibility import feasibility_reason, standing_start
+
+    rule = {"enabled": True, "min_s": 0.5, "max_s": 5.0}
+    assert feasibility_reason(_standing_clip(default_pose), 50.0, rule) is None
+    g1 = load_g1()
+    bent = default_pose.copy()  # bowed far forward at the hips: the CoM ahead of the toes
+    for side in ("left", "right"):
+        bent[g1.joint_names.index(f"{side}_hip_pitch_joint")] = -1.4
+    reason = feasibility_reason(_standing_clip(bent), 50.0, rule)
+    assert reason is not None and reason.startswith("feasibility: fell at")
+    assert feasibility_reason(_standing_clip(bent), 50.0, {**rule, "enabled": False}) is None
+    # a clip opening mid-stride is not judged
+    walking = _standing_clip(bent)
+    walking["contact"][:, 1] = 0.0
+    assert standing_start(walking["contact"], 50.0, 5.0) == 0
+    assert feasibility_reason(walking, 50.0, rule) is None

@@ -23,6 +23,7 @@ from runlab.datasets.schema import FRAME_VECTORS
 from runlab.datasets.store import ClipStore, StoreError
 from runlab.pipeline.curation_commands import raw_command, smooth_command
 from runlab.pipeline.curation_config import CurateConfig
+from runlab.pipeline.curation_feasibility import feasibility_reason
 from runlab.pipeline.curation_gait import classify
 from runlab.pipeline.curation_mirror import body_permutation, mirror_columns, mirror_row
 from runlab.pipeline.curation_reject import reject_reasons
@@ -70,8 +71,10 @@ class Curated:
     mirror_columns: dict[str, np.ndarray] | None = None
 
 
-def _finish(row: dict[str, Any], config: CurateConfig) -> dict[str, Any]:
-    reasons = reject_reasons(row, config)
+def _finish(
+    row: dict[str, Any], config: CurateConfig, extra: list[str] | None = None
+) -> dict[str, Any]:
+    reasons = reject_reasons(row, config) + list(extra or [])
     return {
         **row,
         "accepted": not reasons,
@@ -110,6 +113,7 @@ def curate_clip(
             "mirror_of": None,
         },
         config,
+        [r] if (r := feasibility_reason(cols, fps, config.reject.get("feasibility", {}))) else [],
     )
     columns = {**cols, "command": command.astype(np.float32)}
     out = Curated(new, columns)

@@ -23,10 +23,12 @@ class MetricRule:
 @dataclass(frozen=True)
 class CurateConfig:
     raw: dict[str, Any]
+    # The simulator's configuration hash when the physics check is on: new gains re-curate.
+    sim_hash: str = ""
 
     @property
     def hash(self) -> str:
-        return config_hash(self.raw)
+        return config_hash({**self.raw, "sim": self.sim_hash} if self.sim_hash else self.raw)
 
     @property
     def command(self) -> dict[str, Any]:
@@ -85,6 +87,9 @@ def validate(raw: dict[str, Any]) -> None:
             )
         if rule.get("max") is None and rule.get("min") is None:
             raise ConfigError(f"[[reject.metric]] {rule['column']}: give max and/or min")
+    feas = raw["reject"].get("feasibility", {})
+    if feas and not 0 <= float(feas.get("min_s", 0)) <= float(feas.get("max_s", 0)):
+        raise ConfigError("[reject.feasibility] needs 0 <= min_s <= max_s")
     c = raw["classify"]
     if not 0 < c["run_max_duty"] < c["stand_min_duty"] <= 1:
         raise ConfigError("[classify] need 0 < run_max_duty < stand_min_duty <= 1")
@@ -97,4 +102,8 @@ def load_curate_config(overrides: dict[str, Any] | None = None) -> CurateConfig:
     for key, value in (overrides or {}).items():
         _set(raw, key, value)
     validate(raw)
+    if raw["reject"].get("feasibility", {}).get("enabled", False):
+        from runlab.pipeline.curation_feasibility import sim_settings_hash
+
+        return CurateConfig(raw, sim_settings_hash())
     return CurateConfig(raw)
