@@ -24,7 +24,9 @@ from runlab.pipeline.curation_gait import STAND, WALK, classify, merge_short
 from runlab.pipeline.curation_mirror import body_permutation, mirror_columns
 from runlab.robot import load_g1
 
-CFG = load_curate_config()
+# The synthetic gaits are joint-space sine waves, not poses a G1 stands on: the physics check
+# has its own test below (and tests/test_feasibility.py); the rest judges classes and filters.
+CFG = load_curate_config({"reject.feasibility.enabled": False})
 N = 400
 
 
@@ -194,6 +196,17 @@ def test_curate_classifies_rejects_with_reasons_and_mirrors(store):
     assert set(meta["input_sha256"]) == set(gait_specs_ids()) | {"broken"}
 
 
+def test_the_physics_check_rejects_a_standing_start_that_falls(store):
+    """The synthetic "stand" clip holds a pose the PD controller cannot: rejected, with the time;
+    clips that open mid-stride are not judged."""
+    run_curate(store.root, load_curate_config())
+    rows = _rows(store)
+    (reason,) = rows["stand"]["reject_reasons"]
+    assert reason.startswith("feasibility: fell at") and "standing start" in reason
+    assert rows["walk"]["accepted"] and rows["run"]["accepted"]
+    assert "stand#mirror" not in rows
+
+
 def gait_specs_ids() -> list[str]:
     return [s["clip_id"] for s in gait_specs()]
 
@@ -202,7 +215,9 @@ def test_curate_is_idempotent_and_a_new_setting_makes_a_version_that_diff_explai
     run_curate(store.root, CFG)
     again = run_curate(store.root, CFG)
     assert not again["changed"] and again["store_version"] == 1
-    strict = load_curate_config({"reject.max_speed_m_s": 2.5})
+    strict = load_curate_config(
+        {"reject.max_speed_m_s": 2.5, "reject.feasibility.enabled": False}
+    )
     out = run_curate(store.root, strict)
     assert out["store_version"] == 2
     d = diff_versions(store, 1, 2)
@@ -246,7 +261,9 @@ def test_the_curate_stage_writes_a_summary_and_histogram_png(tmp_path):
     s.commit(frames, clips, [], {"stage": "retarget"})
     summary = curate_stage.run(StageContext(tmp_path, {"set": ["classify.min_segment_s=0.8"]}))
     assert summary["store_version"] == 1
-    assert summary["counts"]["mirrored"] == 3
+    # walk, run, stand: the synthetic stand falls in the physics check, so no mirror
+    assert summary["counts"]["mirrored"] == 2
+    assert summary["counts"]["reject_reasons"] == {"feasibility": 1}
     png = summary["histogram_png"]
     assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     curate_stage.render(summary)
