@@ -215,9 +215,7 @@ def test_curate_is_idempotent_and_a_new_setting_makes_a_version_that_diff_explai
     run_curate(store.root, CFG)
     again = run_curate(store.root, CFG)
     assert not again["changed"] and again["store_version"] == 1
-    strict = load_curate_config(
-        {"reject.max_speed_m_s": 2.5, "reject.feasibility.enabled": False}
-    )
+    strict = load_curate_config({"reject.max_speed_m_s": 2.5, "reject.feasibility.enabled": False})
     out = run_curate(store.root, strict)
     assert out["store_version"] == 2
     d = diff_versions(store, 1, 2)
