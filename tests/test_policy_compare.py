@@ -15,7 +15,7 @@ def _run(root, seed: int, variant: str, lengths: list[float]):
     d.mkdir(parents=True)
     hist = [
         {"iteration": i, "env_steps": (i + 1) * 100, "mean_episode_length_s": x,
-         "mean_episode_return": 2 * x, "fall_fraction": 0.5}
+         "mean_episode_return": 2 * x, "fall_fraction": 0.5, "episodes_finished": 4}
         for i, x in enumerate(lengths)
     ]  # fmt: skip
     (d / "history.json").write_text(json.dumps({"history": hist}))
@@ -38,6 +38,8 @@ def test_curves_average_over_seeds_at_equal_steps(tmp_path):
     text = (out / "curves.md").read_text()
     assert "| run | 2 |" in text and (out / "curves.png").stat().st_size > 1000
     assert np.isfinite(c["mean"]).all()
+    falls = curve(runs["run"], "falls_per_100s", window=1)  # 2 falls in 100 steps of 0.02 s
+    assert falls["mean"] == pytest.approx([100.0, 100.0, 100.0])
 
 
 def test_no_runs_is_a_clear_error(tmp_path):

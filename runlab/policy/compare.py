@@ -2,8 +2,8 @@
 
 ``python -m runlab.policy.compare RUN_DIR [RUN_DIR ...] --out DIR`` reads each train-policy run
 (one per seed: ``<run>/<variant>/history.json`` and ``result.json``) and writes ``curves.md``
-and ``curves.png``: training episode length, return and survival (1 − the share of finished
-episodes that fell) per variant, mean ± std over seeds at the same iteration, plus the
+and ``curves.png``: training episode length and return of the finished episodes and falls per
+100 s of simulated time, per variant, mean ± std over seeds at the same iteration, plus the
 end-of-training check's survival per command band.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -18,21 +19,26 @@ import numpy as np
 
 BANDS = ((0.0, 0.5), (0.5, 1.25), (1.25, 2.5))  # m/s, the check's commanded vx (closed above)
 METRICS = (
-    ("mean_episode_length_s", "episode length s"),
-    ("mean_episode_return", "episode return"),
-    ("survival", "survival"),
+    ("mean_episode_length_s", "episode length s (finished episodes)"),
+    ("mean_episode_return", "episode return (finished episodes)"),
+    ("falls_per_100s", "falls per 100 env-seconds"),
 )
 
 
-def _history(path: Path) -> list[dict[str, Any]]:
+def _history(path: Path, control_dt: float) -> list[dict[str, Any]]:
+    """A run's history with falls per 100 s of simulated time: finished episodes are mostly
+    falls (a 20 s time-out rarely ends inside one iteration), so their share says little."""
     rows = json.loads(path.read_text())["history"]
+    previous = 0
     for r in rows:
-        fall = r.get("fall_fraction")
-        r["survival"] = None if fall is None else 1.0 - fall
+        seconds = (r["env_steps"] - previous) * control_dt
+        previous = r["env_steps"]
+        falls = r["episodes_finished"] * (r.get("fall_fraction") or 0.0)
+        r["falls_per_100s"] = 100.0 * falls / seconds if seconds > 0 else None
     return rows
 
 
-def load_runs(run_dirs: list[Path]) -> dict[str, list[dict[str, Any]]]:
+def load_runs(run_dirs: list[Path], control_dt: float = 0.02) -> dict[str, list[dict[str, Any]]]:
     """variant -> one entry per seed run: its history and end-of-training result."""
     out: dict[str, list[dict[str, Any]]] = {}
     for run in run_dirs:
@@ -42,7 +48,7 @@ def load_runs(run_dirs: list[Path]) -> dict[str, list[dict[str, Any]]]:
             out.setdefault(variant, []).append(
                 {
                     "run": str(run),
-                    "history": _history(hist),
+                    "history": _history(hist, control_dt),
                     "result": json.loads(result.read_text()) if result.is_file() else None,
                 }
             )
@@ -62,7 +68,8 @@ def curve(entries: list[dict[str, Any]], key: str, window: int = 20) -> dict[str
             seg = raw[max(0, t - window + 1) : t + 1]
             values[i, t] = np.nanmean(seg) if np.isfinite(seg).any() else np.nan
     steps = np.array([r["env_steps"] for r in entries[0]["history"][:n]])
-    with np.errstate(all="ignore"):
+    with warnings.catch_warnings():  # iterations where no seed finished an episode stay NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
         return {
             "env_steps": steps,
             "mean": np.nanmean(values, 0),
