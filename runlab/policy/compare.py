@@ -147,6 +147,7 @@ def plot(runs: dict[str, list[dict[str, Any]]], path: Path) -> None:
             ax.plot(c["env_steps"], c["mean"], label=f"{v} (N = {len(entries)})")
             ax.fill_between(c["env_steps"], c["mean"] - c["std"], c["mean"] + c["std"], alpha=0.2)
         ax.set_xlabel("environment steps")
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 0))
         ax.set_title(label)
         ax.grid(alpha=0.3)
     axes[0].legend()
