@@ -1,4 +1,4 @@
-"""Retargeting quality metrics, exactly as ``shared/docs/METRICS.md`` defines them.
+"""Retargeting quality metrics, as the project defines them (each function's docstring says how).
 
 All of them are computed from the stored qpos through the robot's own kinematics (Pinocchio for
 bodies and soles, MuJoCo for the self-collision check), never from the solver's state.
