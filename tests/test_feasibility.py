@@ -127,3 +127,12 @@ def test_curation_rejects_a_standing_start_the_controller_cannot_hold(default_po
     walking["contact"][:, 1] = 0.0
     assert standing_start(walking["contact"], 50.0, 5.0) == 0
     assert feasibility_reason(walking, 50.0, rule) is None
+
+
+def test_the_command_says_what_is_missing_in_one_line(tmp_path, capsys):
+    from runlab.sim.feasibility_report import main
+
+    assert main(["--store", "--data", str(tmp_path)]) == 2
+    assert main(["--cmg-run", "nope", "--data", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "no clip store" in err[0] and "'nope'" in err[1]

@@ -17,6 +17,8 @@ from typing import Any
 import numpy as np
 
 from runlab.config import ConfigError
+from runlab.datasets.errors import StoreError
+from runlab.models.checkpoint import CheckpointError
 from runlab.sim.config import SimConfig, load_sim_config
 from runlab.sim.feasibility import (
     clip_references,
@@ -249,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
                     for r in result["rows"]
                 ],
             )
-    except (ConfigError, FileNotFoundError, ValueError) as exc:
+    except (ConfigError, FileNotFoundError, ValueError, StoreError, CheckpointError) as exc:
         print(f"feasibility: {exc}", file=sys.stderr)
         return 2
     if args.json:
