@@ -1,4 +1,5 @@
-# runlab: `make run` runs the whole pipeline on the embedded default data, `make test` the tests.
+# runlab: `make run` runs the whole chain on the embedded default data at a small budget (minutes),
+# `make run-full` at the full default budget (hours on two cores), `make test` the tests.
 # Both create the virtual environment on first use (torch first, pinned, CPU build).
 
 VENV ?= .venv
@@ -11,7 +12,7 @@ export MENAGERIE_ROOT := $(SHARED_MENAGERIE)
 endif
 endif
 
-.PHONY: setup run test test-all lint bench clean
+.PHONY: setup run run-full test test-all lint bench clean
 
 $(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -22,7 +23,10 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 setup: $(VENV)/.installed
 
 run: setup
-	$(PY) workflow.py all
+	$(PY) workflow.py all --profile small
+
+run-full: setup
+	$(PY) workflow.py all --profile full
 
 test: setup
 	$(PY) -m pytest -q
@@ -31,7 +35,7 @@ test-all: setup
 	$(PY) -m pytest -q -m ''
 
 lint: setup
-	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .
+	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check . && $(VENV)/bin/mypy
 
 bench: setup
 	$(PY) benchmarks/retarget.py

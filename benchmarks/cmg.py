@@ -1,5 +1,5 @@
-"""CMG step latency (METRICS.md "Latency"): batch 1 on one CPU thread (p50 / p99) and batch 4096,
-next to a per-sample weight-blending implementation of the same layers in the same run.
+"""CMG step latency (docs/metrics.md "Latency"): batch 1 on one CPU thread (p50 / p99) and batch
+4096, next to a per-sample weight-blending implementation of the same layers in the same run.
 
 The weight-blending path is MVAE's literal formulation (blend each layer's expert weights per
 sample, then a batched matrix-vector product); the CMG blends expert outputs instead, which is
@@ -117,6 +117,8 @@ def main() -> int:
     args = parser.parse_args()
     gen = _generator(args)
     model = gen.model
+    if not isinstance(model, CMG):
+        parser.error(f"{args.checkpoint} is a {model.kind} generator; this benchmark times the CMG")
     results: dict = {
         "config": args.config,
         "checkpoint": args.checkpoint,

@@ -1,4 +1,4 @@
-"""Environment throughput (METRICS.md "Throughput"): G1 environment steps per second with the
+"""Environment throughput (docs/metrics.md "Throughput"): G1 environment steps per second with the
 CMG in the loop, next to raw ``mj_step`` steps per second of the same model from the same states
 in the same run, per core; and PPO samples per second of the small training config.
 
@@ -27,9 +27,6 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-_SHARED = REPO.parent / "shared" / "menagerie"
-if "MENAGERIE_ROOT" not in os.environ and _SHARED.is_dir():
-    os.environ["MENAGERIE_ROOT"] = str(_SHARED)
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402

@@ -10,28 +10,25 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-_SHARED = REPO.parent / "shared" / "menagerie"
-if "MENAGERIE_ROOT" not in os.environ and _SHARED.is_dir():
-    os.environ["MENAGERIE_ROOT"] = str(_SHARED)
 
 import mink  # noqa: E402
 import numpy as np  # noqa: E402
 
 from runlab.paths import data_root, fixtures_dir  # noqa: E402
-from runlab.pipeline.batch import aggregate, discover  # noqa: E402
-from runlab.pipeline.body_model import resolve_body_model_folder  # noqa: E402
-from runlab.pipeline.clip_job import ClipJob, _human_skeleton, clip_id_for  # noqa: E402
-from runlab.pipeline.ik import ClipIK  # noqa: E402
-from runlab.pipeline.retarget import retarget_human  # noqa: E402
-from runlab.pipeline.retarget_config import load_retarget_config  # noqa: E402
-from runlab.pipeline.retarget_stage import check_targets  # noqa: E402
+from runlab.pipeline.retarget.batch import aggregate, discover  # noqa: E402
+from runlab.pipeline.retarget.clip import retarget_human  # noqa: E402
+from runlab.pipeline.retarget.clip_job import ClipJob, _human_skeleton, clip_id_for  # noqa: E402
+from runlab.pipeline.retarget.config import load_retarget_config  # noqa: E402
+from runlab.pipeline.retarget.ik import ClipIK  # noqa: E402
+from runlab.pipeline.retarget.stage import check_targets  # noqa: E402
+from runlab.pipeline.sources.body_model import resolve_body_model_folder  # noqa: E402
 from runlab.robot import load_g1  # noqa: E402
 
 LIMIT_FPS = 300.0
@@ -68,10 +65,14 @@ def main() -> int:
     config = load_retarget_config()
     g1 = load_g1()
     ik = ClipIK(config, g1)
-    rows, total_frames, wall = [], 0, 0.0
+    rows: list[dict[str, Any]] = []
+    total_frames, wall = 0, 0.0
     jobs = [j for j in discover(source).jobs if j[1] == "amass"]
     if args.clips:
         jobs = jobs[: args.clips]
+    if not jobs:
+        print(f"no AMASS clips under {source}")
+        return 2
     last_qpos = None
     for path, kind in jobs:
         job = ClipJob(path, clip_id_for(path, source), "", kind, config.raw, models, synthetic)
@@ -83,6 +84,7 @@ def main() -> int:
         rows.append({"status": "ok", "metrics": result.metrics})
         last_qpos = result.motion.qpos
     agg = aggregate(rows)
+    assert last_qpos is not None  # there was a clip
     per_iter = solver_iteration_cost(ik, last_qpos)
     fps = agg["throughput_frames_per_s_per_core"]
     iters = float(np.mean([r["metrics"]["ik_iterations_mean"] for r in rows]))

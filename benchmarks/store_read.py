@@ -1,5 +1,5 @@
 """Read speed of a store version's joint arrays to NumPy, next to a plain Parquet read of the same
-rows, measured in the same run on the same machine (METRICS.md, "Throughput").
+rows, measured in the same run on the same machine (docs/metrics.md, "Throughput").
 
     .venv/bin/python benchmarks/store_read.py [--clips 300] [--frames 1000] [--repeat 9]
 
@@ -25,10 +25,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
-
-os.environ.setdefault(
-    "MENAGERIE_ROOT", str(Path(__file__).resolve().parents[2] / "shared" / "menagerie")
-)
 
 from runlab.datasets.arrays import flatten_list_column, read_arrays
 from runlab.datasets.files import parquet_options

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
+from rich.console import Group
 from rich.table import Table
+from rich.text import Text
 
 
 def _get(d: dict | None, *keys: str, default: Any = None) -> Any:
@@ -15,7 +17,25 @@ def _get(d: dict | None, *keys: str, default: Any = None) -> Any:
     return d
 
 
-def render(summary: dict[str, Any]) -> Table:
+def render(summary: dict[str, Any]) -> Group:
+    """The table, then where the Rerun recordings are and how to open them (the last lines)."""
+    return Group(_table(summary), *_where_to_look(summary))
+
+
+def _where_to_look(summary: dict[str, Any]) -> list[Text]:
+    rv = summary.get("stages", {}).get("review")
+    recordings = [r["path"] for r in (_get(rv, "recordings", default=[]) or [])]
+    if not recordings:
+        return [Text("no Rerun recordings were made (see the review row)")]
+    first = next((p for p in recordings if p.endswith("store.rrd")), recordings[0])
+    return [
+        Text(f"Rerun recordings ({len(recordings)}): {_get(rv, 'out')}"),
+        Text(f"  open them in the native viewer:  rerun {_get(rv, 'out')}/*.rrd"),
+        Text(f"  or one in a browser:             rerun --web-viewer {first}"),
+    ]
+
+
+def _table(summary: dict[str, Any]) -> Table:
     s = summary.get("stages", {})
     table = Table(title="runlab: the whole chain on the default data", show_header=True)
     table.add_column("stage")

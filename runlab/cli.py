@@ -8,16 +8,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
-from rich.console import Console
+from runlab.cli_types import positive_float, positive_int
+from runlab.console import output_console
+from runlab.paths import data_root, store_dir
 
-from runlab.paths import REPO_ROOT, data_root, store_dir
 
-_SHARED_MENAGERIE = REPO_ROOT.parent / "shared" / "menagerie"
+def _add_locations(parser: argparse.ArgumentParser, default: Any) -> None:
+    parser.add_argument(
+        "--data", default=default, help="data root (default: $RUNLAB_DATA or ./data)"
+    )
+    parser.add_argument(
+        "--store", default=default, help="clip store folder (default: <data>/store)"
+    )
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -28,11 +34,22 @@ def _parser() -> argparse.ArgumentParser:
         default=argparse.SUPPRESS,
         help="print one JSON document instead of tables",
     )
-    parser = argparse.ArgumentParser(prog="runlab", description=__doc__, parents=[common])
-    parser.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
-    parser.add_argument("--store", help="clip store folder (default: <data>/store)")
+    # --data and --store go before or after the command (`runlab --data X store versions` or
+    # `runlab store versions --data X`), as workflow.py takes --data before or after the stage:
+    # given after, they override; not given, they leave the top-level value alone.
+    _add_locations(common, argparse.SUPPRESS)
+    parser = argparse.ArgumentParser(prog="runlab", description=__doc__)
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="print one JSON document instead of tables",
+    )
+    _add_locations(parser, None)
     top = parser.add_subparsers(dest="group", required=True)
-    store = top.add_parser("store", help="inspect, tag, diff, verify and export the clip store")
+    store = top.add_parser(
+        "store", parents=[common], help="inspect, tag, diff, verify and export the clip store"
+    )
     sub = store.add_subparsers(dest="command", required=True)
 
     sub.add_parser("versions", parents=[common], help="every version with its lineage")
@@ -64,7 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--clip", action="append", help="only this clip (repeatable)")
     p.add_argument("--all", action="store_true", help="rejected clips too")
     p.add_argument("--no-mirrors", action="store_true", help="leave out mirrored copies")
-    p.add_argument("--fps", type=float, help="resample to this rate (LAFAN1 CSV is 30 Hz)")
+    p.add_argument("--fps", type=positive_float, help="resample to this rate (LAFAN1 CSV is 30 Hz)")
     p = sub.add_parser("verify", parents=[common], help="re-hash the data files of versions")
     p.add_argument("versions", nargs="*", help="default: every version")
     p = sub.add_parser(
@@ -73,10 +90,12 @@ def _parser() -> argparse.ArgumentParser:
         help="speed-balanced sampling of training windows: weights and histograms",
     )
     p.add_argument("version", nargs="?")
-    p.add_argument("--window", type=int, default=16, help="frames per window")
-    p.add_argument("--stride", type=int, default=1)
+    p.add_argument("--window", type=positive_int, default=16, help="frames per window")
+    p.add_argument("--stride", type=positive_int, default=1)
     p.add_argument("--split", default="train", help="train | val | test | all")
-    p.add_argument("--draws", type=int, default=200_000, help="samples drawn for the report")
+    p.add_argument(
+        "--draws", type=positive_int, default=200_000, help="samples drawn for the report"
+    )
     p.add_argument("--seed", type=int, default=0)
     p = sub.add_parser("hash", parents=[common], help="content hash of a version's frames")
     p.add_argument("version", nargs="?")
@@ -146,7 +165,7 @@ def _run(args: argparse.Namespace) -> tuple[Any, Any, int]:
         lines = [f"{e['created_at']}  {e['name']} → {e['version']}" for e in events]
         return {"current": store.tags(), "history": events}, "\n".join(lines) or "no tags", 0
     if cmd == "export":
-        from runlab.datasets.export import export_clips
+        from runlab.pipeline.sources.export import export_clips
 
         m = export_clips(
             store,
@@ -182,26 +201,25 @@ def _run(args: argparse.Namespace) -> tuple[Any, Any, int]:
         return data, render.sampler(data), 0
     if cmd == "hash":
         if args.recompute:
-            r = queries.content_hash(store, args.version, recompute=True)
+            report = queries.content_hash(store, args.version, recompute=True)
             data = {
-                "version": r.version,
-                "recorded": r.recorded,
-                "recomputed": r.recomputed,
-                "clips": r.clips_checked,
-                "mismatched_clips": r.mismatched_clips,
-                "ok": r.ok,
+                "version": report.version,
+                "recorded": report.recorded,
+                "recomputed": report.recomputed,
+                "clips": report.clips_checked,
+                "mismatched_clips": report.mismatched_clips,
+                "ok": report.ok,
             }
-            text = f"version {r.version}: {r.recomputed} ({'ok' if r.ok else 'MISMATCH'})"
-            return data, text, 0 if r.ok else 1
+            verdict = "ok" if report.ok else "MISMATCH"
+            text = f"version {report.version}: {report.recomputed} ({verdict})"
+            return data, text, 0 if report.ok else 1
         v = store.resolve(args.version)
-        h = queries.content_hash(store, v)
-        return {"version": v, "content_hash": h}, f"version {v}: {h}", 0
+        recorded = queries.content_hash(store, v)
+        return {"version": v, "content_hash": recorded}, f"version {v}: {recorded}", 0
     raise ValueError(f"unknown command {cmd!r}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    if "MENAGERIE_ROOT" not in os.environ and _SHARED_MENAGERIE.is_dir():
-        os.environ["MENAGERIE_ROOT"] = str(_SHARED_MENAGERIE)
     args = _parser().parse_args(argv)
     as_json = getattr(args, "json", False)
     from runlab.config import ConfigError
@@ -214,12 +232,12 @@ def main(argv: list[str] | None = None) -> int:
         if as_json:
             print(json.dumps({"error": str(exc), "type": type(exc).__name__}))
         else:
-            Console(stderr=True).print(f"[red]error:[/red] {exc}", highlight=False)
+            output_console(stderr=True).print(f"[red]error:[/red] {exc}", highlight=False)
         return 2
     if as_json:
         print(json.dumps(data, indent=2, sort_keys=True, default=str))
     else:
-        Console().print(human)
+        output_console().print(human)
     return status
 
 

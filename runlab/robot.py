@@ -16,9 +16,9 @@ import mujoco
 import numpy as np
 
 from runlab.config import ConfigError, load_toml
+from runlab.joints import JOINT_ORDER, NUM_JOINTS
 
 ROBOT_CONFIG = "robot/g1.toml"
-NUM_JOINTS = 29
 
 
 def match_joints(names: tuple[str, ...], patterns: list[str]) -> np.ndarray:
@@ -36,27 +36,58 @@ class RobotModelError(RuntimeError):
     """The G1 model cannot be found or does not have the expected structure."""
 
 
-def resolve_model_path(entry: str = "g1") -> Path:
-    """Path of a Menagerie G1 entry point (``g1``, ``g1_mjlab``, ``scene``).
+def menagerie_root() -> Path | None:
+    """The folder that holds ``unitree_g1/``, or None when the package's own cache has it.
 
-    Resolved through ``mujoco-menagerie``, which honours ``MENAGERIE_ROOT`` (a folder holding
-    ``unitree_g1/``); without it the package would download, which runlab never relies on offline.
+    The one place runlab looks for the robot model, in this order:
+
+    1. ``MENAGERIE_ROOT``, when set (it must then contain ``unitree_g1/``);
+    2. the ``mujoco-menagerie`` package's cache, when it already holds the G1 (None is returned
+       and the package resolves it; ``python -m mujoco_menagerie path unitree_g1`` fills it);
+    3. a ``shared/menagerie`` folder next to the repository checkout, when it exists.
+
+    Otherwise :class:`RobotModelError` says to set ``MENAGERIE_ROOT``. runlab never downloads
+    the model itself. A folder found in step 1 or 3 is exported as ``MENAGERIE_ROOT`` so that
+    spawned worker processes and ``mujoco_menagerie`` calls resolve the same files.
     """
+    import mujoco_menagerie
+
+    env = os.environ.get("MENAGERIE_ROOT")
+    if env:
+        root = Path(env)
+        if not (root / "unitree_g1").is_dir():
+            raise RobotModelError(
+                f"MENAGERIE_ROOT={env} does not contain unitree_g1/; point it at a MuJoCo "
+                "Menagerie checkout (or a folder holding its unitree_g1/)"
+            )
+        return root
+    if mujoco_menagerie.Cache().is_cached(mujoco_menagerie.get("unitree_g1")):
+        return None
+    sibling = Path(__file__).resolve().parents[2] / "shared" / "menagerie"
+    if (sibling / "unitree_g1").is_dir():
+        os.environ["MENAGERIE_ROOT"] = str(sibling)
+        return sibling
+    raise RobotModelError(
+        "cannot find the G1 model: set MENAGERIE_ROOT to a folder that contains unitree_g1/ "
+        "(a MuJoCo Menagerie checkout), or fill the mujoco-menagerie cache once with "
+        "`python -m mujoco_menagerie path unitree_g1` (downloads)"
+    )
+
+
+def resolve_model_path(entry: str = "g1") -> Path:
+    """Path of a Menagerie G1 entry point (``g1``, ``g1_mjlab``, ``scene``), via
+    :func:`menagerie_root`."""
     import mujoco_menagerie
 
     robot = mujoco_menagerie.get("unitree_g1")
     if entry not in robot.entry_names:
         raise RobotModelError(f"unknown G1 entry point {entry!r}; known: {robot.entry_names}")
+    root = menagerie_root()
     try:
-        path = robot.xml(entry)
+        path = robot.xml(entry, cache=mujoco_menagerie.Cache(root=root))
     except mujoco_menagerie.MenagerieError as exc:
-        root = os.environ.get("MENAGERIE_ROOT")
-        hint = (
-            f"MENAGERIE_ROOT={root}"
-            if root
-            else "MENAGERIE_ROOT is unset; point it at a folder that contains unitree_g1/"
-        )
-        raise RobotModelError(f"cannot resolve the G1 model ({hint}): {exc}") from exc
+        where = f"MENAGERIE_ROOT={root}" if root else "the mujoco-menagerie cache"
+        raise RobotModelError(f"cannot resolve the G1 model from {where}: {exc}") from exc
     if not path.is_file():
         raise RobotModelError(f"G1 entry point {entry!r} resolved to {path}, which does not exist")
     return path
@@ -200,6 +231,8 @@ def load_g1(entry: str | None = None) -> G1:
     if len(hinges) != NUM_JOINTS or model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
         raise RobotModelError(f"{path}: expected a free joint and {NUM_JOINTS} hinges")
     names = tuple(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in hinges)
+    if names != JOINT_ORDER:  # the store, the CMG and the policy index joints by this order
+        raise RobotModelError(f"{path}: joint order {names} differs from runlab's {JOINT_ORDER}")
     axes = np.array([model.jnt_axis[j] for j in hinges])
     perm, sign = _mirror_map(names, axes)
     return G1(

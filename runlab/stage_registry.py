@@ -7,6 +7,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from runlab.cli_types import OneOf, int_list, positive_int, set_action
 from runlab.stages import Option, Stage, StageContext
 
 
@@ -17,6 +18,7 @@ def _lazy(target: str) -> Callable[..., Any]:
         return getattr(importlib.import_module(module), name)(*args, **kwargs)
 
     call.__name__ = name
+    call.__module__ = module  # the stage's entry module: its import closure is the stage's code
     return call
 
 
@@ -54,11 +56,37 @@ def _unless_given(stage: str, option: str) -> Callable[[StageContext], tuple[str
     return lambda ctx: () if ctx.options.get(option) else (stage,)
 
 
-_SIM_MODULES = (
-    "actuators", "commands", "config", "curriculum", "env", "frames", "gait_start", "model",
-    "observations",
-    "physics_cpu", "randomization", "rewards", "state", "variants",
-)  # fmt: skip
+BACKENDS = OneOf("local", "process", "ray")
+
+
+def _retarget_config(ctx: StageContext) -> Any:
+    from runlab.pipeline.retarget.config import load_retarget_config
+
+    return load_retarget_config(overrides=ctx.options.get("set"))
+
+
+def _curate_config(ctx: StageContext) -> Any:
+    from runlab.pipeline.curate.config import load_curate_config
+
+    return load_curate_config(ctx.options.get("set"))
+
+
+def _review_config(ctx: StageContext) -> Any:
+    from runlab.review.config import load_review_config
+
+    return load_review_config(ctx.options.get("set"))
+
+
+def _cmg_config(ctx: StageContext) -> Any:
+    from runlab.models.config import load_cmg_config
+
+    return load_cmg_config(ctx.options.get("config") or "cmg.toml", ctx.options.get("set") or [])
+
+
+def _unless_run_given(check: Callable[[StageContext], Any]) -> Callable[[StageContext], Any]:
+    """A stage evaluating a given run uses that run's config: only the default one is known now."""
+    return lambda ctx: None if ctx.options.get("run") else check(ctx)
+
 
 JSON = Option("--json", "write the stage summary (counts, metrics, output locations) to this file")
 
@@ -66,22 +94,8 @@ STAGES: tuple[Stage, ...] = (
     Stage(
         name="fixtures",
         help="generate the AMASS-format locomotion fixtures and the synthetic body models",
-        run=_lazy("runlab.pipeline.fixtures_stage:run"),
+        run=_lazy("runlab.pipeline.fixtures.stage:run"),
         configs=("fixtures.toml", "body/synthetic_skeleton.toml"),
-        code=tuple(
-            f"runlab/pipeline/{m}.py"
-            for m in (
-                "fixtures",
-                "fixtures_stage",
-                "gait",
-                "gait_stats",
-                "synthetic_body",
-                "skeleton",
-                "body_model",
-                "amass",
-                "smpl_fk",
-            )
-        ),
         options=(
             JSON,
             Option(
@@ -92,39 +106,21 @@ STAGES: tuple[Stage, ...] = (
                 "store_true",
             ),
         ),
-        render=_lazy("runlab.pipeline.fixtures_stage:render"),
+        render=_lazy("runlab.pipeline.fixtures.stage:render"),
     ),
     Stage(
         name="retarget",
+        preflight=_retarget_config,
         help="retarget human clips (default: the fixtures) to the G1 into the clip store",
-        run=_lazy("runlab.pipeline.retarget_stage:run"),
+        run=_lazy("runlab.pipeline.retarget.stage:run"),
         requires=("fixtures",),
         configs=("retarget/g1.toml", "retarget/targets.toml", "robot/g1.toml"),
-        code=tuple(
-            f"runlab/pipeline/{m}.py"
-            for m in (
-                "retarget",
-                "ik",
-                "targets",
-                "scale_fit",
-                "contacts",
-                "smoothing",
-                "kinematics",
-                "quality",
-                "batch",
-                "clip_job",
-                "human_amass",
-                "amass",
-                "resample",
-                "body_model",
-            )
-        ),
         options=(
             JSON,
             Option("--source", "folder (or file) of clips in any supported format"),
             Option("--body-models", "folder with SMPL-H / SMPL-X model files (default: synthetic)"),
-            Option("--workers", "parallel worker processes", int, 1),
-            Option("--backend", "local, process or ray", str, "process"),
+            Option("--workers", "parallel worker processes (at least 1)", positive_int, 1),
+            Option("--backend", "local, process or ray", BACKENDS, "process"),
             Option("--ray-address", "Ray cluster address (default: start a local instance)"),
             Option("--store", "clip store folder (default: <data>/store)"),
             Option(
@@ -132,17 +128,18 @@ STAGES: tuple[Stage, ...] = (
                 "override a retarget config value, e.g. --set ik.max_iterations=4",
                 str,
                 None,
-                "append",
+                set_action("runlab.pipeline.retarget.config:retarget_schema"),
             ),
         ),
         inputs=_source_files,
         needs=lambda ctx: () if ctx.options.get("source") else ("fixtures",),
-        render=_lazy("runlab.pipeline.retarget_stage:render"),
+        render=_lazy("runlab.pipeline.retarget.stage:render"),
     ),
     Stage(
         name="curate",
+        preflight=_curate_config,
         help="classify, filter and mirror the retargeted clips; smooth command labels; histograms",
-        run=_lazy("runlab.pipeline.curate_stage:run"),
+        run=_lazy("runlab.pipeline.curate.stage:run"),
         requires=("retarget",),
         configs=(
             "curate.toml",
@@ -150,23 +147,6 @@ STAGES: tuple[Stage, ...] = (
             "robot/g1.toml",
             "sim/g1.toml",  # the feasibility check runs the policy simulator
             "sim/randomization.toml",
-        ),
-        code=(
-            *(
-                f"runlab/pipeline/{m}.py"
-                for m in (
-                    "curate",
-                    "curate_stage",
-                    "curation_config",
-                    "curation_commands",
-                    "curation_gait",
-                    "curation_reject",
-                    "curation_mirror",
-                    "curation_feasibility",
-                )
-            ),
-            *(f"runlab/sim/{m}.py" for m in ("feasibility", "model", "actuators", "config")),
-            *(f"runlab/datasets/{m}.py" for m in ("commit", "stats", "schema", "histograms")),
         ),
         options=(
             JSON,
@@ -176,46 +156,22 @@ STAGES: tuple[Stage, ...] = (
                 "override a curate config value, e.g. --set reject.max_speed_m_s=3.5",
                 str,
                 None,
-                "append",
+                set_action("runlab.pipeline.curate.config:curate_schema"),
             ),
         ),
         # The retarget summary changes whenever retargeting changed the store.
         inputs=lambda ctx: [ctx.summary_path("retarget")],
-        render=_lazy("runlab.pipeline.curate_stage:render"),
+        render=_lazy("runlab.pipeline.curate.stage:render"),
     ),
     Stage(
         name="train-cmg",
+        preflight=_cmg_config,
         help="train the conditional motion generator and its CVAE baseline (all seeds)",
         run=_lazy("runlab.models.train_cmg_stage:run"),
         requires=("curate",),
         configs=("cmg.toml", "store.toml"),
         config_option="config",
-        code=tuple(
-            f"runlab/models/{m}.py"
-            for m in (
-                "cmg",
-                "moe",
-                "baseline_vae",
-                "normalization",
-                "data",
-                "store_adapter",
-                "config",
-                "schedule",
-                "train_cmg",
-                "checkpoint",
-                "export",
-                "gait_speed",
-                "joint_range",
-                "long_rollout",
-                "ema",
-                "selection",
-                "realism",
-                "stability",
-                "rollout",
-                "metrics",
-                "train_cmg_stage",
-            )
-        ),
+        config_kind="cmg.toml",
         options=(
             JSON,
             Option("--store", "clip store folder (default: <data>/store)"),
@@ -226,9 +182,9 @@ STAGES: tuple[Stage, ...] = (
                 "override a CMG config value, e.g. --set train.epochs=4",
                 str,
                 None,
-                "append",
+                set_action("runlab.models.config:cmg_schema"),
             ),
-            Option("--seeds", "comma-separated seeds (default: the config's)"),
+            Option("--seeds", "comma-separated seeds (default: the config's)", int_list),
             Option("--run-name", "run folder name (default: v<store version>-<config hash>)"),
             Option(
                 "--resume",
@@ -244,6 +200,7 @@ STAGES: tuple[Stage, ...] = (
     ),
     Stage(
         name="eval-cmg",
+        preflight=_unless_run_given(_cmg_config),
         help="evaluate the trained generators (FD, L_rec, stability, gait) with plots and tables",
         run=_lazy("runlab.models.eval_cmg_stage:run"),
         requires=("train-cmg",),
@@ -251,29 +208,7 @@ STAGES: tuple[Stage, ...] = (
         # with, so editing cmg.toml reruns train-cmg, not the evaluation of a given run. The
         # simulator's gains and randomisation count: the feasibility section runs them.
         config_option="config",
-        code=(
-            *(
-                f"runlab/models/{m}.py"
-                for m in (
-                    "eval_cmg",
-                    "realism",
-                    "metrics",
-                    "gait_metrics",
-                    "stance",
-                    "stability",
-                    "gait_speed",
-                    "rollout",
-                    "report",
-                    "plots",
-                    "eval_cmg_stage",
-                )
-            ),
-            # the zero-residual feasibility section runs the policy simulator
-            *(
-                f"runlab/sim/{m}.py"
-                for m in ("feasibility", "feasibility_report", "model", "actuators", "config")
-            ),
-        ),
+        config_kind="cmg.toml",
         configs=("sim/g1.toml", "sim/randomization.toml"),
         options=(
             JSON,
@@ -290,9 +225,9 @@ STAGES: tuple[Stage, ...] = (
                 "override an eval value, e.g. --set eval.stability_s=30",
                 str,
                 None,
-                "append",
+                set_action("runlab.models.config:cmg_schema"),
             ),
-            Option("--seeds", "comma-separated seeds to evaluate (default: all trained)"),
+            Option("--seeds", "comma-separated seeds to evaluate (default: all trained)", int_list),
         ),
         inputs=_run_inputs("train-cmg", "run"),
         needs=_unless_given("train-cmg", "run"),
@@ -300,19 +235,13 @@ STAGES: tuple[Stage, ...] = (
     ),
     Stage(
         name="train-policy",
+        preflight=_lazy("runlab.policy.train_stage:resolve"),
         help="train the residual policy variants (rsl_rl PPO, LSTM, MuJoCo) on the frozen CMG",
         run=_lazy("runlab.policy.train_stage:run"),
         requires=("train-cmg",),
         configs=("policy.toml", "sim/g1.toml", "sim/rewards.toml", "sim/randomization.toml"),
         config_option="config",
-        code=(
-            *(f"runlab/sim/{m}.py" for m in _SIM_MODULES),
-            "runlab/models/inference.py",  # the CMG in the loop
-            *(
-                f"runlab/policy/{m}.py"
-                for m in ("config", "train", "train_stage", "checkpoint", "rollout", "export")
-            ),
-        ),
+        config_kind="policy.toml",
         options=(
             JSON,
             Option("--cmg-run", "train-cmg run folder or name (default: the last train-cmg run)"),
@@ -323,7 +252,7 @@ STAGES: tuple[Stage, ...] = (
                 "override a value, e.g. --set train.iterations=20 or --set sim.episode.length_s=10",
                 str,
                 None,
-                "append",
+                set_action("runlab.policy.train_stage:train_policy_schema"),
             ),
             Option("--run-name", "run folder name (default: <cmg run>-<config hashes>)"),
             Option(
@@ -343,11 +272,6 @@ STAGES: tuple[Stage, ...] = (
         help="evaluate the policy variants (E_qpos, E_qvel, E_vel, FD, survival) with MCAP logs",
         run=_lazy("runlab.policy.eval_stage:run"),
         requires=("train-policy",),  # its config is the run's, read from run.json
-        code=tuple(f"runlab/sim/{m}.py" for m in (*_SIM_MODULES, "episode", "mcap_log"))
-        + tuple(
-            f"runlab/policy/{m}.py"
-            for m in ("evaluate", "eval_stage", "metrics", "rollout", "schedules", "plots")
-        ),
         options=(
             JSON,
             Option("--run", "train-policy run folder or name (default: the last one)"),
@@ -358,7 +282,7 @@ STAGES: tuple[Stage, ...] = (
                 "override an eval value, e.g. --set eval.episodes_per_schedule=8",
                 str,
                 None,
-                "append",
+                set_action("runlab.policy.config:policy_schema"),
             ),
         ),
         inputs=_run_inputs("train-policy", "run"),
@@ -367,32 +291,11 @@ STAGES: tuple[Stage, ...] = (
     ),
     Stage(
         name="review",
+        preflight=_review_config,
         help="Rerun recordings (.rrd, headless) of the store version, its clips and CMG sweeps",
         run=_lazy("runlab.review.review_stage:run"),
         requires=("curate",),
         configs=("review.toml", "robot/g1.toml", "retarget/g1.toml"),
-        code=tuple(
-            f"runlab/review/{m}.py"
-            for m in (
-                "blueprint",
-                "clip",
-                "clip_data",
-                "clip_metrics",
-                "cmg_sweep",
-                "cmg_view",
-                "config",
-                "human",
-                "recording",
-                "review_stage",
-                "robot_log",
-                "robot_model",
-                "rollout_view",
-                "store_view",
-                "timeline",
-                "verify",
-                "viewer",
-            )
-        ),
         options=(
             JSON,
             Option("--store", "clip store folder (default: <data>/store)"),
@@ -414,7 +317,7 @@ STAGES: tuple[Stage, ...] = (
                 "override a review config value, e.g. --set clips.count=10",
                 str,
                 None,
-                "append",
+                set_action("runlab.review.config:review_schema"),
             ),
             Option("--out", "output folder (default: <data>/runs/review/v<store version>)"),
             Option(
@@ -453,7 +356,15 @@ STAGES = (
         help="every stage above on the embedded default data, then one summary",
         run=_run_all,
         requires=tuple(s.name for s in STAGES),
-        options=(JSON,),
+        options=(
+            JSON,
+            Option(
+                "--profile",
+                "option set of every stage from assets/profiles.toml: small (minutes) or full",
+                str,
+                "full",
+            ),
+        ),
         inputs=lambda ctx: [ctx.summary_path(s.name) for s in STAGES if s.name != "all"],
         render=_lazy("runlab.all_stage:render"),
     ),

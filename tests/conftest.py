@@ -1,28 +1,41 @@
-"""Test setup: the offline robot model and a per-test data root."""
+"""Test setup: shared small data roots (``runlab.robot.menagerie_root`` finds the robot model)."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-_SHARED_MENAGERIE = Path(__file__).resolve().parents[2] / "shared" / "menagerie"
-if "MENAGERIE_ROOT" not in os.environ and _SHARED_MENAGERIE.is_dir():
-    os.environ["MENAGERIE_ROOT"] = str(_SHARED_MENAGERIE)
-
-
-import pytest  # noqa: E402
+import pytest
 
 
 @pytest.fixture(scope="session")
 def small_data(tmp_path_factory) -> Path:
     """A data root holding the small AMASS-format fixture set and the synthetic body models."""
-    from runlab.pipeline.body_model import resolve_body_model_folder
-    from runlab.pipeline.fixtures import run_fixtures_stage
+    from runlab.pipeline.fixtures.clips import run_fixtures_stage
+    from runlab.pipeline.sources.body_model import resolve_body_model_folder
 
     root = tmp_path_factory.mktemp("small_data")
     run_fixtures_stage(root, small=True)
     resolve_body_model_folder(None, root)
     return root
+
+
+@pytest.fixture
+def one_second_source(tmp_path, small_data) -> tuple[Path, Path]:
+    """A source folder with one 1 s AMASS clip, and a data root that has the body models."""
+    import numpy as np
+
+    src = tmp_path / "src"
+    src.mkdir()
+    (clip,) = (small_data / "fixtures").rglob("side_step_left_poses.npz")
+    with np.load(clip) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    n = int(arrays["mocap_framerate"])  # one second
+    cut = {k: v[:n] if k in ("poses", "trans", "dmpls") else v for k, v in arrays.items()}
+    np.savez(src / "short_poses.npz", **cut)
+    data = tmp_path / "data"
+    data.mkdir()
+    (data / "body_models").symlink_to(small_data / "body_models")
+    return src, data
 
 
 @pytest.fixture(scope="session")
@@ -32,6 +45,7 @@ def tiny_generator():
     import numpy as np
     import torch
 
+    from runlab.control import command_box
     from runlab.models.checkpoint import Generator
     from runlab.models.cmg import CMG
     from runlab.models.config import CMGModelConfig
@@ -42,7 +56,8 @@ def tiny_generator():
     q0 = load_g1().default_qpos("default")[7:]
     rng = np.random.default_rng(0)
     motion = np.concatenate([q0 + rng.normal(0, 0.05, (300, 29)), rng.normal(0, 0.3, (300, 29))], 1)
-    norm = Normalizer.fit(motion, rng.uniform([0, -0.3, -0.5], [2.5, 0.3, 0.5], (300, 3)))
+    lo, hi = command_box()  # trained on the policy's box, as a real run is
+    norm = Normalizer.fit(motion, rng.uniform(lo, hi, (300, 3)), box_min=lo, box_max=hi)
     model = CMG(CMGModelConfig(hidden=32, experts=2, gate_hidden=16)).eval()
     standing = torch.as_tensor(np.concatenate([q0, np.zeros(29)]), dtype=torch.float32)
     return Generator(model, norm, standing, {"store_version": 0})

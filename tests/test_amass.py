@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runlab.pipeline.amass import read_amass
 from runlab.pipeline.errors import MotionFileError, SkippedFile
+from runlab.pipeline.sources.amass import read_amass
 
 N = 12
 TRIPPED: list[str] = []

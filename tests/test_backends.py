@@ -10,9 +10,9 @@ import pytest
 
 from runlab.config import config_hash, file_sha256
 from runlab.paths import body_models_dir, fixtures_dir
-from runlab.pipeline.backends import LocalBackend, ProcessPoolBackend, make_backend
-from runlab.pipeline.clip_job import ClipJob, process_clip
-from runlab.pipeline.retarget_config import load_retarget_config
+from runlab.pipeline.retarget.backends import LocalBackend, ProcessPoolBackend, make_backend
+from runlab.pipeline.retarget.clip_job import ClipJob, process_clip
+from runlab.pipeline.retarget.config import load_retarget_config
 
 
 def _jobs(small_data: Path, tmp_path: Path) -> list[ClipJob]:

@@ -17,11 +17,11 @@ import torch
 from smplx.vertex_ids import vertex_ids as SMPLX_VERTEX_IDS
 
 from runlab.paths import body_models_dir
-from runlab.pipeline import skeleton
-from runlab.pipeline.body_model import BodyModel, resolve_body_model_folder
 from runlab.pipeline.errors import BodyModelError
-from runlab.pipeline.motion import HumanMotion
-from runlab.pipeline.synthetic_body import (
+from runlab.pipeline.sources import skeleton
+from runlab.pipeline.sources.body_model import BodyModel, resolve_body_model_folder
+from runlab.pipeline.sources.motion import HumanMotion
+from runlab.pipeline.sources.synthetic_body import (
     GENDERS,
     build_synthetic_model,
     synthetic_template_joints,

@@ -14,13 +14,13 @@ from scipy.spatial.transform import Rotation
 
 from runlab.datasets.store import ClipStore
 from runlab.paths import body_models_dir, fixtures_dir
-from runlab.pipeline import skeleton
-from runlab.pipeline.amass import read_amass
-from runlab.pipeline.batch import run_retarget
-from runlab.pipeline.body_model import BodyModel
-from runlab.pipeline.formats.bvh import Y_UP_TO_Z_UP, read_bvh
-from runlab.pipeline.human_amass import skeleton_motion
-from runlab.pipeline.retarget_config import load_retarget_config
+from runlab.pipeline.retarget.batch import run_retarget
+from runlab.pipeline.retarget.config import load_retarget_config
+from runlab.pipeline.sources import skeleton
+from runlab.pipeline.sources.amass import read_amass
+from runlab.pipeline.sources.body_model import BodyModel
+from runlab.pipeline.sources.formats.bvh import Y_UP_TO_Z_UP, read_bvh
+from runlab.pipeline.sources.human_amass import skeleton_motion
 
 LAFAN = {
     "pelvis": "Hips", "left_hip": "LeftUpLeg", "left_knee": "LeftLeg", "left_ankle": "LeftFoot",

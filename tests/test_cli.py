@@ -12,8 +12,8 @@ import pytest
 from runlab.cli import main
 from runlab.datasets.store import ClipStore
 from runlab.datasets.synthetic import synthetic_batch
-from runlab.pipeline.curate import run_curate
-from runlab.pipeline.curation_config import load_curate_config
+from runlab.pipeline.curate.config import load_curate_config
+from runlab.pipeline.curate.run import run_curate
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,7 @@ def test_tags_by_name_everywhere(store_dir, capsys):
 
 
 def test_export_round_trips_through_the_format_readers(store_dir, tmp_path, capsys):
-    from runlab.pipeline.formats import read_robot_motion
+    from runlab.pipeline.sources.formats import read_robot_motion
 
     for fmt, ext in (("csv", ".csv"), ("mjlab-npz", ".npz")):
         out = tmp_path / fmt
@@ -159,3 +159,27 @@ def test_python_dash_m_runlab(store_dir):
     )
     assert proc.returncode == 0, proc.stderr
     assert len(json.loads(proc.stdout)["content_hash"]) == 64
+
+
+def test_data_and_store_go_before_or_after_the_command(store_dir, capsys):
+    data = store_dir.parent  # the store is <data>/store
+    outputs = []
+    for argv in (
+        ["--data", str(data), "store", "versions", "--json"],
+        ["store", "versions", "--data", str(data), "--json"],
+        ["store", "--store", str(store_dir), "versions", "--json"],
+        ["--data", "/nonexistent", "store", "versions", "--store", str(store_dir), "--json"],
+    ):
+        assert main(argv) == 0, argv
+        outputs.append(json.loads(capsys.readouterr().out))
+    assert all(o == outputs[0] for o in outputs) and len(outputs[0]) == 3
+
+
+def test_tables_keep_full_names_when_piped(store_dir):
+    out = subprocess.run(
+        [sys.executable, "-m", "runlab", "--store", str(store_dir), "store", "versions"],
+        capture_output=True, text=True, timeout=120, env={"PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert str(store_dir) in out.stdout.replace("\n", "")
+    assert "…" not in out.stdout

@@ -1,4 +1,4 @@
-"""Metric definitions (METRICS.md): Fréchet distance, floors, window features, L_rec, gait."""
+"""Metric definitions (docs/metrics.md): Fréchet distance, floors, window features, L_rec, gait."""
 
 from __future__ import annotations
 

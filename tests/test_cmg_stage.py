@@ -26,7 +26,7 @@ def test_both_configs_load_and_unknown_keys_are_refused():
         assert len(cfg.seeds) >= 3 and cfg.model.layers == 3
     with pytest.raises(ConfigError, match="unknown keys"):
         config_from_raw({"model": {"hiden": 3}})
-    with pytest.raises(ConfigError, match="must be a number"):
+    with pytest.raises(ConfigError, match=r"train\.lr=fast: expected a number"):
         load_cmg_config("cmg.toml", ["train.lr=fast"])
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from runlab.pipeline.contacts import foot_contacts, hysteresis, runs
+from runlab.pipeline.retarget.contacts import foot_contacts, hysteresis, runs
 
 FPS = 50.0
 

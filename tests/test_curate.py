@@ -12,16 +12,17 @@ import pytest
 from scipy.signal import butter, sosfilt
 from scipy.spatial.transform import Rotation
 
+from runlab.config import ConfigError
 from runlab.datasets.diff import diff_versions
 from runlab.datasets.records import clips_table, frames_table
 from runlab.datasets.splits import split_of
 from runlab.datasets.store import ClipStore
 from runlab.datasets.synthetic import BODY_ROLES, failed_row, synthetic_batch, synthetic_clip
-from runlab.pipeline.curate import plan_curation, run_curate
-from runlab.pipeline.curation_commands import raw_command, smooth_command
-from runlab.pipeline.curation_config import load_curate_config
-from runlab.pipeline.curation_gait import STAND, WALK, classify, merge_short
-from runlab.pipeline.curation_mirror import body_permutation, mirror_columns
+from runlab.pipeline.curate.commands import raw_command, smooth_command
+from runlab.pipeline.curate.config import load_curate_config
+from runlab.pipeline.curate.gait import STAND, WALK, classify, merge_short
+from runlab.pipeline.curate.mirror import body_permutation, mirror_columns
+from runlab.pipeline.curate.run import plan_curation, run_curate
 from runlab.robot import load_g1
 
 # The synthetic gaits are joint-space sine waves, not poses a G1 stands on: the physics check
@@ -247,7 +248,7 @@ def test_a_re_retargeted_clip_is_curated_again_and_its_mirror_replaced(store):
 
 
 def test_the_curate_stage_writes_a_summary_and_histogram_png(tmp_path):
-    from runlab.pipeline import curate_stage
+    from runlab.pipeline.curate import stage as curate_stage
     from runlab.stage_registry import STAGES, get_stage
     from runlab.stages import StageContext
 
@@ -266,7 +267,7 @@ def test_the_curate_stage_writes_a_summary_and_histogram_png(tmp_path):
     assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     curate_stage.render(summary)
     json.dumps(summary)
-    with pytest.raises(Exception, match="has no setting"):
+    with pytest.raises(ConfigError, match=r"has no key 'reject\.nope'"):
         load_curate_config({"reject.nope": 1})
 
 
@@ -275,13 +276,13 @@ def test_the_curate_stage_writes_a_summary_and_histogram_png(tmp_path):
 
 @pytest.mark.slow
 def test_retarget_then_curate_on_the_small_fixtures(tmp_path):
-    fixtures = pytest.importorskip("runlab.pipeline.fixtures")
+    fixtures = pytest.importorskip("runlab.pipeline.fixtures.clips")
     if not hasattr(fixtures, "generate_fixtures"):
-        pytest.skip("runlab.pipeline.fixtures.generate_fixtures does not exist yet")
+        pytest.skip("runlab.pipeline.fixtures.clips.generate_fixtures does not exist yet")
     from runlab.datasets.queries import content_hash
-    from runlab.pipeline.batch import run_retarget
-    from runlab.pipeline.body_model import resolve_body_model_folder
-    from runlab.pipeline.retarget_config import load_retarget_config
+    from runlab.pipeline.retarget.batch import run_retarget
+    from runlab.pipeline.retarget.config import load_retarget_config
+    from runlab.pipeline.sources.body_model import resolve_body_model_folder
 
     fixtures.generate_fixtures(tmp_path / "amass", small=True)
     folder, synthetic = resolve_body_model_folder(None, tmp_path)

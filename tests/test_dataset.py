@@ -16,8 +16,8 @@ from runlab.datasets.store import ClipStore
 from runlab.datasets.store_config import load_store_config
 from runlab.datasets.synthetic import synthetic_batch
 from runlab.datasets.torch_dataset import WindowDataset, window_starts
-from runlab.pipeline.curate import run_curate
-from runlab.pipeline.curation_config import load_curate_config
+from runlab.pipeline.curate.config import load_curate_config
+from runlab.pipeline.curate.run import run_curate
 
 JOINTS = [f"j{i}_joint" for i in range(29)]
 

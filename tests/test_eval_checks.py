@@ -1,4 +1,4 @@
-"""Issue 5's acceptance checks judge the CMG's seed means, and say so with enough digits."""
+"""The CMG's acceptance checks judge the CMG's seed means, and say so with enough digits."""
 
 from __future__ import annotations
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from runlab.models.report import prior_markdown
 from runlab.robot import load_g1
 from runlab.sim.config import load_sim_config
 from runlab.sim.feasibility import (
@@ -15,7 +16,7 @@ from runlab.sim.feasibility import (
     constant_references,
     track_references,
 )
-from runlab.sim.feasibility_report import prior_feasibility, prior_markdown
+from runlab.sim.feasibility_report import prior_feasibility
 
 NOMINAL = ["randomization.enabled=false"]
 
@@ -111,7 +112,7 @@ def _standing_clip(q: np.ndarray, seconds: float = 2.0, fps: float = 50.0) -> di
 
 
 def test_curation_rejects_a_standing_start_the_controller_cannot_hold(default_pose):
-    from runlab.pipeline.curation_feasibility import feasibility_reason, standing_start
+    from runlab.pipeline.curate.feasibility import feasibility_reason, standing_start
 
     rule = {"enabled": True, "min_s": 0.5, "max_s": 5.0}
     assert feasibility_reason(_standing_clip(default_pose), 50.0, rule) is None

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from runlab.config import ConfigError
-from runlab.pipeline import fixtures
-from runlab.pipeline.amass import read_amass
-from runlab.pipeline.gait_stats import clip_stats
+from runlab.pipeline.fixtures import clips as fixtures
+from runlab.pipeline.fixtures.gait_stats import clip_stats
+from runlab.pipeline.sources.amass import read_amass
 
 AMASS_KEYS = {"poses", "trans", "betas", "gender", "mocap_framerate", "dmpls"}
 FORWARD = ("walk_1p3", "run_3p0", "walk_run_walk", "stand_walk_stand", "turn_left_walk")

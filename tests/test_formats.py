@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from runlab.pipeline.errors import MotionFileError
-from runlab.pipeline.formats import (
+from runlab.pipeline.sources.formats import (
     detect_format,
     read_bvh,
     read_gmr_pkl,
@@ -24,9 +24,9 @@ from runlab.pipeline.formats import (
     write_mjlab_npz,
     write_robot_motion,
 )
-from runlab.pipeline.formats.lafan_csv import sidecar_path
-from runlab.pipeline.formats.mjlab_npz import body_names
-from runlab.pipeline.robot_motion import RobotMotion
+from runlab.pipeline.sources.formats.lafan_csv import sidecar_path
+from runlab.pipeline.sources.formats.mjlab_npz import body_names
+from runlab.pipeline.sources.robot_motion import RobotMotion
 from runlab.robot import load_g1
 
 S = np.sqrt(0.5)
@@ -490,8 +490,8 @@ def test_bvh_configured_rest_pose(tmp_path, monkeypatch):
     """A skeleton whose zero pose is not a T-pose (LAFAN1's) can declare its rest rotations."""
     import dataclasses
 
-    from runlab.pipeline.formats import bvh as bvh_module
-    from runlab.pipeline.formats.bvh_skeletons import skeletons
+    from runlab.pipeline.sources.formats import bvh as bvh_module
+    from runlab.pipeline.sources.formats.bvh_skeletons import skeletons
 
     upright = dataclasses.replace(
         skeletons()["lafan1"],

@@ -6,8 +6,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from runlab.pipeline.kinematics import compute_kinematics
-from runlab.pipeline.quality import joint_metrics, quality_metrics
+from runlab.pipeline.retarget.kinematics import compute_kinematics
+from runlab.pipeline.retarget.quality import joint_metrics, quality_metrics
 from runlab.robot import load_g1
 
 FPS = 50.0

@@ -271,9 +271,11 @@ def test_episode_shapes_are_checked(joint_names, field, value, message):
         synthetic_episode(joint_names, **{field: value})
 
 
-def test_to_policy_rollout(joint_names):
+def test_policy_rollout_from_episode(joint_names):
+    from runlab.review.rollout_view import PolicyRollout
+
     episode = synthetic_episode(joint_names)
-    roll = episode.to_policy_rollout()
+    roll = PolicyRollout.from_episode(episode)
     assert (roll.name, roll.fps, roll.n_frames) == ("ep000", 50.0, 60)
     np.testing.assert_array_equal(roll.qpos, episode.qpos)
     np.testing.assert_array_equal(roll.reference_joint_pos, episode.q_ref)

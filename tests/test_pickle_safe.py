@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from runlab.pipeline.pickle_safe import load_pickle
+from runlab.pipeline.sources.pickle_safe import load_pickle
 
 
 class _Evil:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from runlab.pipeline.motion import HumanMotion
-from runlab.pipeline.resample import (
+from runlab.pipeline.sources.motion import HumanMotion
+from runlab.pipeline.sources.resample import (
     closest_rotvec,
     continuous_rotvec,
     resample,

@@ -11,11 +11,11 @@ import pytest
 from runlab.config import ConfigError
 from runlab.datasets.store import ClipStore
 from runlab.paths import body_models_dir, fixtures_dir
-from runlab.pipeline.batch import run_retarget
-from runlab.pipeline.clip_job import ClipJob, _human_skeleton
-from runlab.pipeline.ik import ClipIK
-from runlab.pipeline.retarget import retarget_human
-from runlab.pipeline.retarget_config import load_retarget_config
+from runlab.pipeline.retarget.batch import run_retarget
+from runlab.pipeline.retarget.clip import retarget_human
+from runlab.pipeline.retarget.clip_job import ClipJob, _human_skeleton
+from runlab.pipeline.retarget.config import load_retarget_config
+from runlab.pipeline.retarget.ik import ClipIK
 from runlab.robot import load_g1
 
 
@@ -180,14 +180,13 @@ def test_wrist_posture_cost_keeps_the_wrists_from_jittering(small_data, walk, g1
     [
         ({"*_wrist_typo*": 1.0}, "'\\*_wrist_typo\\*' matches no G1 joint"),
         ({"*_wrist_*": -1.0}, ">= 0"),
-        ("wrists=1", "must be a table"),
-        ({"*_wrist_*": True}, "must be a number"),
+        ("wrists=1", "expected a table"),  # refused by the override check itself
+        ({"*_wrist_*": True}, "expected a number"),
     ],
 )
 def test_bad_posture_joint_costs_are_refused(g1, costs, message):
-    bad = load_retarget_config(overrides={"ik.posture_joint_costs": costs})
     with pytest.raises(ConfigError, match=message):
-        ClipIK(bad, g1)
+        ClipIK(load_retarget_config(overrides={"ik.posture_joint_costs": costs}), g1)
 
 
 def test_a_bad_ik_setting_stops_the_batch_once_and_leaves_the_store_as_it_was(tmp_path, small_data):
@@ -208,7 +207,7 @@ def _com_margins(result, g1, hull_shrink: float) -> np.ndarray:
     frame (m, positive inside): the check is independent of the IK's MuJoCo CoM."""
     import pinocchio as pin
 
-    from runlab.pipeline.support import convex_hull, shrink, signed_distance
+    from runlab.pipeline.retarget.support import convex_hull, shrink, signed_distance
     from runlab.robot import qpos_to_pinocchio
 
     model = g1.pin_model

@@ -10,10 +10,10 @@ import pytest
 
 from runlab.datasets.store import ClipStore
 from runlab.paths import body_models_dir, fixtures_dir
-from runlab.pipeline.amass import read_amass
-from runlab.pipeline.batch import run_retarget
-from runlab.pipeline.formats import read_robot_motion, write_robot_motion
-from runlab.pipeline.retarget_config import load_retarget_config
+from runlab.pipeline.retarget.batch import run_retarget
+from runlab.pipeline.retarget.config import load_retarget_config
+from runlab.pipeline.sources.amass import read_amass
+from runlab.pipeline.sources.formats import read_robot_motion, write_robot_motion
 
 
 def _smplx_stageii(src: Path, out: Path, frames: int = 240) -> None:
@@ -47,7 +47,7 @@ def mixed_store(tmp_path_factory, small_data):
     store = ClipStore(root / "store")
     g1_src = root / "g1"
     g1_src.mkdir()
-    from runlab.pipeline.robot_motion import RobotMotion
+    from runlab.pipeline.sources.robot_motion import RobotMotion
     from runlab.robot import load_g1
 
     frames = store.frames().to_pydict()

@@ -58,10 +58,10 @@ def _cmg_run(runs: Path) -> None:
 def review(small_data, tmp_path_factory):
     """Data root with the tiny curated store, and the review stage's summary over all clips."""
     from runlab.paths import body_models_dir, fixtures_dir, runs_dir
-    from runlab.pipeline.batch import run_retarget
-    from runlab.pipeline.curate import run_curate
-    from runlab.pipeline.curation_config import load_curate_config
-    from runlab.pipeline.retarget_config import load_retarget_config
+    from runlab.pipeline.curate.config import load_curate_config
+    from runlab.pipeline.curate.run import run_curate
+    from runlab.pipeline.retarget.batch import run_retarget
+    from runlab.pipeline.retarget.config import load_retarget_config
     from runlab.review.review_stage import run
     from runlab.stages import StageContext
 

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runlab.pipeline import scan
 from runlab.pipeline.errors import MotionFileError, SkippedFile
-from runlab.pipeline.scan import READERS, ScanReport, register_reader, scan_folder
+from runlab.pipeline.sources import scan
+from runlab.pipeline.sources.scan import READERS, ScanReport, register_reader, scan_folder
 
 
 def smplh(n: int = 10) -> dict[str, np.ndarray]:

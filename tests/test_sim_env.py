@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from runlab.config import ConfigError
 from runlab.sim.config import load_sim_config
 from runlab.sim.env import G1Env
 from runlab.sim.model import build_sim_model
@@ -72,6 +73,15 @@ def test_observation_layout_and_asymmetry(tiny_generator, sim_model):
     torch.testing.assert_close(q0, prior_free.q_default.expand_as(q0), atol=1e-3, rtol=0)
     assert prior_free.gait_bank is None
     prior_free.close()
+    seeing = make_env(tiny_generator, sim_model, Variant("r", actor_reference=True))
+    o = seeing.get_observations()
+    assert o["actor"].shape == (3, a_len + 58)
+    torch.testing.assert_close(
+        o["actor"][:, a_len : a_len + 29], seeing.ref[:, :29] - seeing.q_default
+    )
+    seeing.close()
+    with pytest.raises(ConfigError, match="actor_reference needs the CMG"):
+        Variant("bad", use_cmg=False, residual=False, actor_reference=True)
 
 
 def test_residual_is_scaled_per_joint_and_clipped_to_limits(tiny_generator, sim_model):

@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runlab.pipeline import skeleton
-from runlab.pipeline.human_amass import SMPL_TO_WORLD
-from runlab.pipeline.human_skeleton import HumanSkeletonMotion
-from runlab.pipeline.retarget_config import load_retarget_config
-from runlab.pipeline.scale_fit import fit_scale
-from runlab.pipeline.smoothing import continuous_quat, lowpass
+from runlab.pipeline.retarget.config import load_retarget_config
+from runlab.pipeline.retarget.scale_fit import fit_scale
+from runlab.pipeline.retarget.smoothing import continuous_quat, lowpass
+from runlab.pipeline.sources import skeleton
+from runlab.pipeline.sources.human_amass import SMPL_TO_WORLD
+from runlab.pipeline.sources.human_skeleton import HumanSkeletonMotion
 from runlab.robot import load_g1
 
 

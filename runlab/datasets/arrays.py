@@ -165,12 +165,13 @@ def read_arrays(
         filt = None if wanted is None else pc.field("clip_id").isin(pa.array(wanted, pa.string()))
         table = data.to_table(columns=names, filter=filt)
     table, ids, offsets = group_rows(table)
-    names = _names(store) if table.num_rows else {}
-    widths = {c: (len(names[c]) if c in names else FRAME_VECTORS[c]) for c in columns}
+    vector_names = _names(store) if table.num_rows else {}
+    widths = {c: len(vector_names[c]) if c in vector_names else FRAME_VECTORS[c] for c in columns}
     arrays = {c: flatten_list_column(table[c], widths[c]) for c in columns}
     order = {cid: i for i, cid in enumerate(chosen["clip_id"].to_pylist())}
     missing = [c for c in ids if c not in order]
     if missing:
         raise StoreError(f"version {v}: frames of clips {missing[:5]} have no clip row")
     ordered = chosen.take(pa.array([order[c] for c in ids], pa.int64()))
-    return FrameArrays(v, ids, offsets, arrays, ordered, {c: names.get(c, []) for c in columns})
+    names_of = {c: vector_names.get(c, []) for c in columns}
+    return FrameArrays(v, ids, offsets, arrays, ordered, names_of)

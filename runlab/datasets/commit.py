@@ -139,6 +139,8 @@ class _Commit:
         base_v = self._base_version(table)
         base_files = delta_log.active_files(uri, base_v)
         key = TABLE_KEYS[table]
+        if key is None:
+            raise StoreError(f"table {table!r} has no clip key: its rows are never replaced")
         repl = replace_rows(Path(uri), base_files, key, drop, self.config.write, self.prefix)
         self.written.extend((table, f) for f in repl.rewritten)
         added = [*new_files, *repl.rewritten]

@@ -8,7 +8,7 @@ class StoreError(RuntimeError):
 
 
 class DataContractError(StoreError, ValueError):
-    """Rows offered to a commit break the data contract (DESIGN.md, "Conventions")."""
+    """Rows offered to a commit break the data contract (docs/conventions.md)."""
 
 
 class IntegrityError(StoreError):

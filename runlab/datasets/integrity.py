@@ -32,9 +32,10 @@ class FileCheck:
 
     def describe(self) -> str:
         if self.status == "corrupt":
+            actual, expected = (self.actual or "")[:16], (self.expected or "")[:16]
             return (
-                f"{self.table}/{self.path}: sha256 {self.actual[:16]}… does not match the "
-                f"recorded {self.expected[:16]}… (file corrupted or replaced)"
+                f"{self.table}/{self.path}: sha256 {actual}… does not match the "
+                f"recorded {expected}… (file corrupted or replaced)"
             )
         if self.status == "missing":
             return f"{self.table}/{self.path}: file missing"

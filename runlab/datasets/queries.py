@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -55,15 +55,13 @@ def moments(
 ) -> Moments:
     """Exact mean and variance of the features (``feature_names``) over the chosen clips."""
     v = store.resolve(version)
-    clips = select_clips(
-        store.clips(v),
-        accepted_only=accepted_only,
-        include_mirrors=include_mirrors,
-        clip_ids=clip_ids,
-    )
+    clips = select_clips(store.clips(v), accepted_only=accepted_only, include_mirrors=True)
     names = check_split(split if split is None or isinstance(split, str) else tuple(split))
-    if names is not None:
+    if names is not None:  # membership over the whole population, as the readers decide it
         clips = clips.filter(pa.array([s in names for s in splits_of(clips, store.config.split)]))
+    clips = select_clips(
+        clips, accepted_only=accepted_only, include_mirrors=include_mirrors, clip_ids=clip_ids
+    )
     rows = clip_rows_of(store.stats(v))
     picked = rows.filter(pc.is_in(rows["clip_id"], clips["clip_id"].combine_chunks()))
     return merge_moments(picked)
@@ -88,11 +86,23 @@ class HashReport:
         return self.recorded == self.recomputed and not self.mismatched_clips
 
 
+@overload
+def content_hash(
+    store: ClipStore, version: int | str | None = None, recompute: Literal[False] = False
+) -> str | None: ...
+
+
+@overload
+def content_hash(
+    store: ClipStore, version: int | str | None = None, *, recompute: Literal[True]
+) -> HashReport: ...
+
+
 def content_hash(
     store: ClipStore, version: int | str | None = None, recompute: bool = False
-) -> HashReport | str:
-    """The recorded content hash of a version, or (``recompute``) a report comparing it with one
-    recomputed from the frames themselves."""
+) -> HashReport | str | None:
+    """The recorded content hash of a version (None if none was recorded), or (``recompute``) a
+    report comparing it with one recomputed from the frames themselves."""
     info = store.version_info(version)
     recorded = info.metadata.get("content_hash")
     if not recompute:

@@ -34,8 +34,9 @@ def frames_table(clip_id: str, columns: dict[str, np.ndarray], fps: float) -> pa
 
 
 def clips_table(rows: list[dict[str, Any]]) -> pa.Table:
-    """Clip rows -> the clips schema. Quality metrics come from ``row["metrics"]`` (a dict of
-    METRICS.md names) when present, else from ``q_<name>`` keys (rows read back from the store)."""
+    """Clip rows -> the clips schema. Quality metrics come from ``row["metrics"]`` (names as
+    in docs/metrics.md) when present, else from ``q_<name>`` keys (rows read back from the
+    store)."""
     full = []
     for row in rows:
         row = dict(row)

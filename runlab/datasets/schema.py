@@ -1,4 +1,4 @@
-"""Columns of the clip store's Delta tables (DESIGN.md, "Stores").
+"""Columns of the clip store's Delta tables (docs/conventions.md, "The clip store").
 
 Four tables live under one store folder: ``frames`` (one row per frame), ``clips`` (one row per
 clip), ``stats`` (mergeable per-clip and per-version statistics) and ``tags`` (human names for
@@ -12,6 +12,8 @@ import json
 
 import pyarrow as pa
 
+from runlab.joints import NUM_JOINTS
+
 F32_LIST = pa.list_(pa.float32())
 I64_LIST = pa.list_(pa.int64())
 F64_LIST = pa.list_(pa.float64())
@@ -19,8 +21,8 @@ F64_LIST = pa.list_(pa.float64())
 FRAME_VECTORS: dict[str, int | None] = {
     "root_pos": 3,
     "root_quat": 4,  # w x y z
-    "joint_pos": 29,
-    "joint_vel": 29,
+    "joint_pos": NUM_JOINTS,
+    "joint_vel": NUM_JOINTS,
     "command": 3,  # vx, vy, ωz in the heading frame
     "contact": 2,  # left, right as 0/1 (human source contact)
     "sole_height": 2,  # lowest sole point per foot
@@ -88,7 +90,7 @@ CLIP_COLUMNS: list[pa.Field] = [
     pa.field("frames_sha256", pa.string()),
 ]
 
-# Quality metrics (METRICS.md) stored as columns q_<name>.
+# Quality metrics (docs/metrics.md) stored as columns q_<name>.
 QUALITY_METRICS: tuple[str, ...] = (
     "keypoint_error_mm",
     "keypoint_error_p95_mm",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -175,7 +176,7 @@ def histograms_of(row: Mapping[str, object], config: StoreConfig) -> dict[str, H
     }
 
 
-def moments_of(row: Mapping[str, object]) -> Moments:
+def moments_of(row: Mapping[str, Any]) -> Moments:  # a stats row, as pyarrow gives it
     return Moments(
         int(row["feature_count"]),
         np.asarray(row["feature_mean"], np.float64),

@@ -26,6 +26,7 @@ from runlab.datasets.errors import DataContractError, IntegrityError, StoreError
 from runlab.datasets.lock import StoreLock
 from runlab.datasets.schema import CLIPS_SCHEMA, FRAMES_SCHEMA, STATS_SCHEMA
 from runlab.datasets.store_config import StoreConfig, load_store_config
+from runlab.datasets.tags import TagEvent  # by name: the method ``tags`` hides the module here
 from runlab.paths import REPO_ROOT
 
 __all__ = ["ClipStore", "DataContractError", "IntegrityError", "StoreError", "StoreVersion"]
@@ -241,7 +242,7 @@ class ClipStore:
 
         data = self.dataset(table, version)
         if data is None:
-            return pl.from_arrow(EMPTY[table].empty_table()).lazy()
+            return pl.DataFrame(EMPTY[table].empty_table()).lazy()
         return pl.scan_pyarrow_dataset(data)
 
     def frames_schema(self) -> pa.Schema:
@@ -273,12 +274,12 @@ class ClipStore:
     def tags(self) -> dict[str, int]:
         return tags.current(self.tags_uri)
 
-    def tag_history(self) -> list[tags.TagEvent]:
+    def tag_history(self) -> list[TagEvent]:
         return tags.history(self.tags_uri)
 
     def tag(
         self, version: int | str, name: str, *, force: bool = False, note: str | None = None
-    ) -> tags.TagEvent:
+    ) -> TagEvent:
         """Name a version. An existing tag moves only with ``force`` (the move is recorded)."""
         tags.check_name(name)
         with self.lock():
@@ -292,7 +293,7 @@ class ClipStore:
                 return next(e for e in reversed(self.tag_history()) if e.name == name)
             return tags.write_event(self.tags_uri, name, v, note, self.config)
 
-    def untag(self, name: str) -> tags.TagEvent:
+    def untag(self, name: str) -> TagEvent:
         with self.lock():
             if name not in self.tags():
                 raise StoreError(f"no tag {name!r}")

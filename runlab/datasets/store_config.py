@@ -11,6 +11,7 @@ from runlab.datasets.histograms import BinSpec
 from runlab.datasets.schema import HISTOGRAMS
 
 STORE_CONFIG = "store.toml"
+SPLIT_UNITS: tuple[str, ...] = ("auto", "subject", "clip")  # runlab.datasets.splits
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,7 @@ class SplitSettings:
     train: float
     val: float
     test: float
+    unit: str = "auto"  # "subject", "clip" or "auto" (runlab.datasets.splits)
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,24 @@ def _section(raw: dict[str, Any], name: str) -> dict[str, Any]:
     return raw[name]
 
 
+def split_settings_of(
+    train: float, val: float, test: float, salt: str, unit: str, where: str
+) -> SplitSettings:
+    """Checked split settings: fractions in [0, 1] summing to 1, a positive training share and a
+    known unit."""
+    fractions = {"train": float(train), "val": float(val), "test": float(test)}
+    total = sum(fractions.values())
+    if abs(total - 1.0) > 1e-9:
+        raise ConfigError(f"{where}: split fractions sum to {total:g}, not 1 ({fractions})")
+    if any(not 0.0 <= f <= 1.0 for f in fractions.values()) or fractions["train"] <= 0:
+        raise ConfigError(
+            f"{where}: split fractions must lie in [0, 1], train above 0 ({fractions})"
+        )
+    if unit not in SPLIT_UNITS:
+        raise ConfigError(f"{where}: split unit must be one of {SPLIT_UNITS}, not {unit!r}")
+    return SplitSettings(salt, fractions["train"], fractions["val"], fractions["test"], unit)
+
+
 def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
     hist = _section(raw, "histogram")
     missing = [h for h in HISTOGRAMS if h not in hist]
@@ -77,9 +97,10 @@ def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
         for name, h in ((n, hist[n]) for n in HISTOGRAMS)
     }
     split = _section(raw, "split")
-    total = float(split["train"]) + float(split["val"]) + float(split["test"])
-    if abs(total - 1.0) > 1e-9:
-        raise ConfigError(f"assets/{STORE_CONFIG}: split fractions sum to {total}, not 1")
+    split_settings = split_settings_of(
+        split["train"], split["val"], split["test"], str(split["salt"]),
+        str(split.get("unit", "auto")), f"assets/{STORE_CONFIG} [split]",
+    )  # fmt: skip
     conc = _section(raw, "concurrency")
     ret = _section(raw, "retention")
     samp = _section(raw, "sampler")
@@ -103,9 +124,7 @@ def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
         ),
         log_retention=str(ret["log_retention"]),
         deleted_file_retention=str(ret["deleted_file_retention"]),
-        split=SplitSettings(
-            str(split["salt"]), float(split["train"]), float(split["val"]), float(split["test"])
-        ),
+        split=split_settings,
         sampler=SamplerSettings(
             str(samp["feature"]), float(samp["alpha"]), float(samp["max_weight_ratio"])
         ),

@@ -26,9 +26,10 @@ def version_row(store: ClipStore, info: StoreVersion, tags: dict[str, int]) -> d
     }
 
 
-def quality_aggregates(clips: pl.DataFrame) -> dict[str, dict[str, float | int | None]]:
-    """Mean, median, p95 and max of each quality metric over ``clips`` (nulls skipped)."""
-    out = {}
+def quality_aggregates(clips: pl.DataFrame) -> dict[str, dict[str, Any]]:
+    """Mean, median, p95 and max of each quality metric over ``clips`` (nulls skipped): numbers,
+    typed by polars as any Python scalar."""
+    out: dict[str, dict[str, Any]] = {}
     for name in QUALITY_METRICS:
         col = clips.get_column(f"q_{name}").drop_nulls().drop_nans()
         if col.len() == 0:
@@ -50,7 +51,7 @@ def reason_key(reason: str) -> str:
 
 def version_summary(store: ClipStore, version: int | str | None = None) -> dict[str, Any]:
     info = store.version_info(version)
-    clips = pl.from_arrow(store.clips(info.version))
+    clips = pl.DataFrame(store.clips(info.version))
     ok = clips.filter(pl.col("status") == "ok")
     originals = ok.filter(~pl.col("mirror"))
     accepted = originals.filter(pl.col("accepted"))

@@ -14,8 +14,9 @@ import numpy as np
 
 from runlab.datasets.records import clips_table, frames_table
 from runlab.datasets.schema import QUALITY_METRICS
+from runlab.joints import NUM_JOINTS
 
-N_JOINTS = 29
+N_JOINTS = NUM_JOINTS
 BODY_ROLES = (
     "pelvis",
     "torso",

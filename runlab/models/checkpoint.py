@@ -12,19 +12,21 @@ from pathlib import Path
 from typing import Any
 
 import torch
-from torch import nn
 
 from runlab.models.baseline_vae import ConditionalVAE
 from runlab.models.cmg import CMG
 from runlab.models.config import BaselineConfig, CMGModelConfig, _section
 from runlab.models.normalization import Normalizer
 
+# The generators a checkpoint holds; both step the same way (``step``, ``step_train``).
+MotionModel = CMG | ConditionalVAE
+
 
 class CheckpointError(RuntimeError):
     """A checkpoint file is missing, from another format, or inconsistent."""
 
 
-def build_model(kind: str, sizes: dict[str, Any]) -> nn.Module:
+def build_model(kind: str, sizes: dict[str, Any]) -> MotionModel:
     if kind == "cmg":
         return CMG(_section(CMGModelConfig, sizes, "model"))
     if kind == "baseline":
@@ -36,17 +38,17 @@ def build_model(kind: str, sizes: dict[str, Any]) -> nn.Module:
 class Generator:
     """A trained generator with its scaling and metadata."""
 
-    model: nn.Module
+    model: MotionModel
     normalizer: Normalizer
     standing: torch.Tensor  # (58,) raw motion frame of the data's most still standing frame
     meta: dict[str, Any]
 
     @property
     def kind(self) -> str:
-        return self.model.kind  # type: ignore[return-value]
+        return self.model.kind
 
     def save(self, path: Path) -> None:
-        sizes = asdict(self.model.cfg)  # type: ignore[arg-type]
+        sizes = asdict(self.model.cfg)
         payload = {
             "format": "runlab.cmg/1",
             "kind": self.kind,

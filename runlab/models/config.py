@@ -6,12 +6,16 @@ fully described by the file plus its ``--set`` overrides (both recorded in ``run
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
-from runlab.config import ConfigError, config_hash, load_toml
+from runlab.config import ConfigError, load_toml
+from runlab.config_canonical import canonical_hash
+from runlab.config_schema import Schema, file_label, merge, template_of
+from runlab.control import command_box, frame_rate
+from runlab.datasets.store_config import SPLIT_UNITS
+from runlab.overrides import Overrides, apply_overrides
 
 DEFAULT_CONFIG = "cmg.toml"
 T = TypeVar("T")
@@ -21,6 +25,10 @@ T = TypeVar("T")
 class DataConfig:
     command_lowpass_s: float = 0.3  # zero-phase Gaussian sigma on stored commands (0: as stored)
     command_lead_s: float = 0.0  # label at t = smoothed label at t + lead: intent, not measurement
+    # The split (runlab.datasets.splits, docs/conventions.md "Splits"): the unit "subject",
+    # "clip" or "auto" (by subject where the clips name enough subjects), the held-out fractions,
+    # and a seed (0: the store's own split; others draw another one).
+    split_unit: str = "auto"
     val_fraction: float = 0.1
     test_fraction: float = 0.1
     split_seed: int = 0
@@ -29,11 +37,12 @@ class DataConfig:
 
 @dataclass(frozen=True)
 class NormalizationConfig:
-    std_floor: float = 0.1  # METRICS.md: z-score std floored at 0.1
+    std_floor: float = 0.1  # docs/metrics.md: z-score std floored at 0.1
     # Commands are min-max scaled to [-1, 1] over the union of the training range and this box,
-    # so every command the evaluation grid asks for is inside the training scale.
-    command_box_min: tuple[float, float, float] = (0.0, -0.3, -0.5)
-    command_box_max: tuple[float, float, float] = (2.5, 0.3, 0.5)
+    # so every command the evaluation grid asks for is inside the training scale. By default the
+    # policy's command box (assets/sim/g1.toml [commands]): the box the CMG is trained on.
+    command_box_min: tuple[float, float, float] = field(default_factory=lambda: command_box()[0])
+    command_box_max: tuple[float, float, float] = field(default_factory=lambda: command_box()[1])
 
 
 @dataclass(frozen=True)
@@ -125,7 +134,7 @@ class TrainConfig:
     ema_decay: float = 0.0  # validate and export a moving average of the weights (0: off)
     standing_anchor_s: float = 0.0  # a training clip of the standing frame held still (0: off)
     val_windows: int = 512
-    threads: int = 2
+    threads: int = 1  # torch intra-op threads (0: the free cores; runlab/threads.py)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     long_rollout: LongRolloutConfig = field(default_factory=LongRolloutConfig)
@@ -160,6 +169,16 @@ class EvalConfig:
     ramp_s: float = 20.0
     baseline_samples: int = 1
 
+    def __post_init__(self) -> None:
+        # The drift windows are cut from the stability rollouts: outside them they are empty.
+        for name in ("drift_early_s", "drift_late_s"):
+            start, end = getattr(self, name)
+            if not 0 <= start < end <= self.stability_s:
+                raise ConfigError(
+                    f"[eval] {name} = [{start}, {end}] must lie inside the {self.stability_s} s "
+                    "stability rollout (eval.stability_s), start before end"
+                )
+
 
 @dataclass(frozen=True)
 class CMGConfig:
@@ -176,7 +195,9 @@ class CMGConfig:
 
     @property
     def hash(self) -> str:
-        return config_hash(self.raw)
+        """The typed sections' values, defaults filled in (not ``raw``): a key written down at
+        its default value names the same run."""
+        return canonical_hash(self)
 
 
 def _section(cls: type[T], values: dict[str, Any], where: str) -> T:
@@ -206,25 +227,21 @@ def _section(cls: type[T], values: dict[str, Any], where: str) -> T:
     return cls(**kwargs)
 
 
-def apply_overrides(raw: dict[str, Any], overrides: list[str] | None) -> dict[str, Any]:
-    """``section.key=value`` strings (values parsed as JSON when they parse) into ``raw``."""
-    out = json.loads(json.dumps(raw))
-    for item in overrides or []:
-        key, sep, text = item.partition("=")
-        if not sep:
-            raise ConfigError(f"override {item!r} is not of the form section.key=value")
-        try:
-            value: Any = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        node = out
-        *parents, leaf = key.strip().split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"override {item!r}: {part!r} is not a table")
-        node[leaf] = value
-    return out
+def cmg_schema(path: str | Path = DEFAULT_CONFIG) -> Schema:
+    """Every key a CMG config may hold: the typed sections' fields (their types win) over the
+    file's own keys."""
+    typed = {
+        "data": template_of(DataConfig),
+        "normalization": template_of(NormalizationConfig),
+        "model": template_of(CMGModelConfig),
+        "baseline": template_of(BaselineConfig),
+        "train": template_of(TrainConfig),
+        "eval": template_of(EvalConfig),
+        "seeds": [0],
+        "models": ["cmg"],
+        "fps": frame_rate(),
+    }
+    return Schema(merge(load_toml(path), typed), file_label(path), example="train.epochs=4")
 
 
 def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
@@ -251,8 +268,20 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         eval=_section(EvalConfig, raw.get("eval", {}), f"{where} [eval]"),
         seeds=seeds,
         models=models,
-        fps=float(raw.get("fps", 50.0)),
+        fps=float(raw.get("fps", frame_rate())),  # the store's rate unless a file says
     )
+    d = cfg.data
+    if not (d.val_fraction > 0 and d.test_fraction > 0 and d.val_fraction + d.test_fraction < 1):
+        raise ConfigError(
+            f"{where} [data] needs val_fraction > 0, test_fraction > 0 and their sum below 1 "
+            f"(val_fraction={d.val_fraction}, test_fraction={d.test_fraction})"
+        )
+    if d.split_unit not in SPLIT_UNITS:
+        raise ConfigError(
+            f"{where} [data] split_unit must be one of {SPLIT_UNITS}, not {d.split_unit!r}"
+        )
+    if cfg.train.threads < 0:
+        raise ConfigError(f"{where} [train] threads must be >= 0 (0: the free cores)")
     if cfg.baseline.max_epochs < 0:
         raise ConfigError(f"{where} [baseline] max_epochs must be >= 0 (0: train.epochs)")
     if cfg.train.sampler.feature not in SAMPLER_FEATURES:
@@ -297,10 +326,8 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
     return cfg
 
 
-def load_cmg_config(
-    path: str | Path = DEFAULT_CONFIG, overrides: list[str] | None = None
-) -> CMGConfig:
-    raw = apply_overrides(load_toml(path), overrides)
+def load_cmg_config(path: str | Path = DEFAULT_CONFIG, overrides: Overrides = None) -> CMGConfig:
+    raw = apply_overrides(load_toml(path), overrides, cmg_schema(path))
     return config_from_raw(raw, str(path))
 
 

@@ -1,4 +1,4 @@
-"""The generator's view of the data: per-clip arrays, split by clip, cut into rollout windows.
+"""The generator's view of the data: per-clip arrays, split by unit, cut into rollout windows.
 
 Everything in ``runlab.models`` is written against :class:`ClipArrays`, so models can be trained
 and tested on synthetic gaits and on the clip store alike (one adapter: ``store_adapter``).
@@ -6,14 +6,16 @@ and tested on synthetic gaits and on the clip store alike (one adapter: ``store_
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
-NUM_JOINTS = 29
-MOTION_DIM = 2 * NUM_JOINTS
-COMMAND_DIM = 3
+from runlab.control import COMMAND_AXES
+from runlab.datasets.splits import SPLITS, SplitMember, assign_splits
+from runlab.datasets.store_config import SplitSettings, load_store_config, split_settings_of
+from runlab.joints import MOTION_DIM, NUM_JOINTS
+
+COMMAND_DIM = len(COMMAND_AXES)
 
 
 class DataError(ValueError):
@@ -30,6 +32,8 @@ class Clip:
     command: np.ndarray  # (T, 3) vx, vy, ωz in the heading frame
     contact: np.ndarray | None = None  # (T, 2) source (human) foot contact 0/1, if known
     origin: str = ""  # the clip this one mirrors ("" for an original)
+    subject: str = ""  # who moved ("" unknown): the split's unit when it splits by subject
+    content: str = ""  # content hash of the source recording ("" unknown): the clip's split key
 
     def __post_init__(self) -> None:
         t = self.joint_pos.shape[0]
@@ -83,7 +87,11 @@ class ClipArrays:
         )
 
     def motion(self) -> np.ndarray:
-        return np.concatenate([c.motion for c in self.clips]) if self.clips else np.zeros((0, 58))
+        return (
+            np.concatenate([c.motion for c in self.clips])
+            if self.clips
+            else np.zeros((0, MOTION_DIM))
+        )
 
     def commands(self) -> np.ndarray:
         return np.concatenate([c.command for c in self.clips]) if self.clips else np.zeros((0, 3))
@@ -102,35 +110,51 @@ class Split:
         }
 
 
-def _rank(group: str, seed: int) -> str:
-    return hashlib.sha256(f"{seed}:{group}".encode()).hexdigest()
-
-
-def split_clips(data: ClipArrays, val: float = 0.1, test: float = 0.1, seed: int = 0) -> Split:
-    """80/10/10 by clip group (METRICS.md): deterministic, stable when unrelated clips are added.
-
-    Groups are ranked by a hash of (seed, group); the first ``test`` share goes to test, the next
-    ``val`` share to validation. Each of val and test gets at least one group when there are three
-    or more groups.
-    """
-    groups = sorted({c.group for c in data.clips}, key=lambda g: _rank(g, seed))
-    n = len(groups)
-    if n < 3:
-        raise DataError(f"need at least 3 clip groups to split train/val/test, got {n}")
-    n_test = max(1, round(test * n))
-    n_val = max(1, round(val * n))
-    if n_test + n_val >= n:
-        raise DataError(f"{n} clip groups leave none for training at val={val}, test={test}")
-    test_g, val_g = set(groups[:n_test]), set(groups[n_test : n_test + n_val])
-
-    def pick(keep) -> set[str]:
-        return {c.clip_id for c in data.clips if keep(c.group)}
-
-    return Split(
-        train=data.subset(pick(lambda g: g not in test_g and g not in val_g)),
-        val=data.subset(pick(lambda g: g in val_g)),
-        test=data.subset(pick(lambda g: g in test_g)),
+def split_settings(
+    val: float = 0.1, test: float = 0.1, seed: int = 0, unit: str = "auto", where: str = "[data]"
+) -> SplitSettings:
+    """The CMG's split: the store's (``assets/store.toml [split]``: its salt, so the defaults
+    give the store's own membership) with these fractions and unit; ``seed`` 0 keeps the store's
+    salt, any other draws another split of the same kind."""
+    salt = load_store_config().split.salt
+    return split_settings_of(
+        1.0 - val - test, val, test, salt if seed == 0 else f"{salt}/seed{seed}", unit, where
     )
+
+
+def split_clips(
+    data: ClipArrays,
+    val: float = 0.1,
+    test: float = 0.1,
+    seed: int = 0,
+    unit: str = "auto",
+    *,
+    settings: SplitSettings | None = None,
+    where: str = "[data]",
+) -> Split:
+    """80 / 10 / 10 by unit (docs/conventions.md "Splits"), through the store's own rule
+    (``runlab.datasets.splits.assign_splits``): by subject or by clip content, a mirrored copy
+    with its original, stable when other clips are added, every split non-empty; too few units is
+    a ``ConfigError``. ``settings`` (else ``split_settings(val, test, seed, unit)``) decides."""
+    s = settings or split_settings(val, test, seed, unit, where)
+    members = [
+        SplitMember(c.clip_id, c.content, c.subject or None, c.origin or None) for c in data.clips
+    ]
+    assigned = assign_splits(members, s, where)
+    ids: dict[str, set[str]] = {name: set() for name in SPLITS}
+    for clip, name in zip(data.clips, assigned.splits, strict=True):
+        ids[name].add(clip.clip_id)
+    source = {**data.source, "split": assigned.as_dict()}
+    part = {
+        name: ClipArrays(
+            tuple(c for c in data.clips if c.clip_id in ids[name]),
+            data.fps,
+            data.joint_names,
+            source,
+        )
+        for name in SPLITS
+    }
+    return Split(part["train"], part["val"], part["test"])
 
 
 @dataclass(frozen=True)

@@ -9,17 +9,19 @@ without changing what is learned.
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 import torch
 from torch import nn
 
+ModelT = TypeVar("ModelT", bound=nn.Module)
 
-class WeightAverage:
+
+class WeightAverage(Generic[ModelT]):
     """``decay`` per optimiser step, warmed up as ``min(decay, (1 + n) / (10 + n))`` so the first
     steps do not drag the average towards the random initialisation."""
 
-    def __init__(self, model: nn.Module, decay: float):
+    def __init__(self, model: ModelT, decay: float):
         if not 0.0 < decay < 1.0:
             raise ValueError(f"weight-average decay must be in (0, 1), got {decay}")
         self.decay = decay
@@ -29,13 +31,13 @@ class WeightAverage:
             p.requires_grad_(False)
 
     @torch.no_grad()
-    def update(self, model: nn.Module) -> None:
+    def update(self, model: ModelT) -> None:
         self.steps += 1
         d = min(self.decay, (1 + self.steps) / (10 + self.steps))
         for avg, p in zip(self.model.parameters(), model.parameters(), strict=True):
             avg.lerp_(p.detach(), 1.0 - d)
-        for avg, b in zip(self.model.buffers(), model.buffers(), strict=True):
-            avg.copy_(b)
+        for mine, b in zip(self.model.buffers(), model.buffers(), strict=True):
+            mine.copy_(b)
 
     def state_dict(self) -> dict[str, Any]:
         return {"model": self.model.state_dict(), "steps": self.steps}

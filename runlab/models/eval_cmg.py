@@ -1,4 +1,4 @@
-"""Evaluation of trained generators on the test split, per METRICS.md.
+"""Evaluation of trained generators on the test split, per docs/metrics.md.
 
 ``evaluate_generator`` computes every generator metric for one checkpoint; ``evaluate_run`` does
 it for every (kind, seed) of a ``train-cmg`` run, aggregates mean ± std over seeds and writes the
@@ -12,10 +12,17 @@ from typing import Any
 
 import numpy as np
 
+from runlab.joints import NUM_JOINTS
 from runlab.models.checkpoint import Generator
 from runlab.models.config import CMGConfig
 from runlab.models.data import Split
-from runlab.models.gait_metrics import foot_track, gait_stats, source_duty, transition_speed
+from runlab.models.gait_metrics import (
+    GaitStats,
+    foot_track,
+    gait_stats,
+    source_duty,
+    transition_speed,
+)
 from runlab.models.metrics import (
     FeatureScale,
     command_cell,
@@ -61,13 +68,13 @@ def build_reference(split: Split, cfg: CMGConfig, g1: G1) -> Reference:
     feats = np.concatenate(
         [window_features(c.joint_pos, cfg.fps, win, stride) for c in split.train.clips]
     )
-    scale = FeatureScale.fit(feats, 29)
+    scale = FeatureScale.fit(feats, NUM_JOINTS)
     speed = speed_reference(split.train, int(cfg.eval.freeze_window_s * cfg.fps))
-    labelled = [c for c in split.train.clips if c.contact is not None]
+    labelled = [(c.joint_pos, c.contact) for c in split.train.clips if c.contact is not None]
     stance = (
         StanceModel.fit(
-            [foot_track(c.joint_pos, g1, cfg.fps) for c in labelled],
-            [c.contact for c in labelled],
+            [foot_track(joint_pos, g1, cfg.fps) for joint_pos, _ in labelled],
+            [contact for _, contact in labelled],
             cfg.fps,
         )
         if labelled
@@ -81,7 +88,8 @@ def reference_gait(
 ) -> dict[str, Any]:
     """Gait of the data in steady 4 s windows, binned to the vx grid; with world duty if known."""
     n, step = int(span_s * cfg.fps), int(span_s * cfg.fps / 2)
-    rows, errors = [], {"train": [], "held_out": []}
+    rows: list[tuple[float, GaitStats, float | None]] = []
+    errors: dict[str, list[float]] = {"train": [], "held_out": []}
     held_out = {c.clip_id for c in (*split.val.clips, *split.test.clips)}
     for clip in (*split.train.clips, *split.val.clips, *split.test.clips):
         for s in range(0, clip.frames - n + 1, step):
@@ -103,8 +111,8 @@ def reference_gait(
         for v in grid_vx:
             sel = [r for r in rows if abs(r[0] - v) <= 0.125]
             xs = [r[2] if key == "source_duty" else getattr(r[1], key) for r in sel]
-            xs = [x for x in xs if x is not None and np.isfinite(x)]
-            vals.append(float(np.mean(xs)) if xs else float("nan"))
+            finite = [x for x in xs if x is not None and np.isfinite(x)]
+            vals.append(float(np.mean(finite)) if finite else float("nan"))
         out[key] = vals
     out["stance_estimator"] = "logistic (fit on train contacts)" if stance else "band rule"
     out["duty_error"] = {
@@ -131,7 +139,7 @@ def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dic
         f = window_features(clip.joint_pos[drop:], cfg.fps, win, stride)
         r_feats.append(f)
         r_whalf.append((np.arange(len(f)) // 2) % 2)
-    g_feats = [window_features(t[drop:, :29], cfg.fps, win, stride) for t in trajs]
+    g_feats = [window_features(t[drop:, :NUM_JOINTS], cfg.fps, win, stride) for t in trajs]
     rf, wh = ref.scale(np.concatenate(r_feats)), np.concatenate(r_whalf)
     gf = ref.scale(np.concatenate(g_feats))
     window = fd_with_floor(gf, rf[wh == 0], rf[wh == 1], cfg.eval.fd_n, seed)
@@ -165,7 +173,7 @@ def lrec_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> d
         return {"segments": 0, **{f"h{h}": float("nan") for h in ec.horizons}}
     traj = rollout(gen, np.asarray(starts), np.asarray(cmds), seed=seed)
     truth_a = np.asarray(truth)
-    errors = {h: ((traj[:, h, :29] - truth_a[:, h]) ** 2).mean(1) for h in ec.horizons}
+    errors = {h: ((traj[:, h, :NUM_JOINTS] - truth_a[:, h]) ** 2).mean(1) for h in ec.horizons}
     n_cells = len(ec.grid_vx) * len(ec.grid_vy) * len(ec.grid_wz)
     return {**l_rec(errors, cells, ec.lrec_min_segments, n_cells), "unit": "rad^2"}
 
@@ -260,10 +268,14 @@ def gait_metrics(
     arrays: dict[str, np.ndarray], cfg: CMGConfig, g1: G1, stance: StanceModel | None = None
 ) -> dict[str, Any]:
     first = int(GAIT_START_S * cfg.fps)
-    rows = {k: [] for k in ("cadence", "duty", "anti_phase", "implied_speed", "step_length")}
+    rows: dict[str, list[float]] = {
+        k: [] for k in ("cadence", "duty", "anti_phase", "implied_speed", "step_length")
+    }
     for traj, vx, ok in zip(arrays["gait_traj"], arrays["gait_vx"], arrays["gait_ok"], strict=True):
         st = (
-            gait_stats(traj[first:, :29], float(vx), g1, cfg.fps, cfg.eval.contact_band, stance)
+            gait_stats(
+                traj[first:, :NUM_JOINTS], float(vx), g1, cfg.fps, cfg.eval.contact_band, stance
+            )
             if ok
             else None
         )
@@ -294,7 +306,7 @@ def ramp(gen: Generator, cfg: CMGConfig, seed: int) -> dict[str, np.ndarray]:
     cmd = np.zeros((1, n, 3))
     cmd[0, :, 0] = vx
     traj = rollout(gen, gen.standing.numpy()[None].astype(np.float64), cmd, seed=seed)[0]
-    return {"t": np.arange(n + 1) / cfg.fps, "vx": np.r_[vx, vx[-1]], "q": traj[:, :29]}
+    return {"t": np.arange(n + 1) / cfg.fps, "vx": np.r_[vx, vx[-1]], "q": traj[:, :NUM_JOINTS]}
 
 
 def evaluate_generator(

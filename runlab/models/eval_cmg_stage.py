@@ -1,4 +1,4 @@
-"""The ``eval-cmg`` stage: every metric of METRICS.md for every generator and seed of a
+"""The ``eval-cmg`` stage: every metric of docs/metrics.md for every generator and seed of a
 ``train-cmg`` run, as ``metrics.json``, ``report.md`` and PNG plots under
 ``<data>/runs/eval-cmg/<run name>/``."""
 
@@ -92,19 +92,19 @@ def checks(results: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
-    import torch
-
     from runlab.config import load_toml
     from runlab.models.checkpoint import load_generator
-    from runlab.models.config import apply_overrides, config_from_raw
+    from runlab.models.config import cmg_schema, config_from_raw
     from runlab.models.eval_cmg import build_reference, evaluate_generator
     from runlab.models.plots import write_plots
     from runlab.models.report import aggregate, markdown
-    from runlab.models.store_adapter import load_store_split
+    from runlab.models.store_adapter import config_split, load_store_split
     from runlab.models.train_cmg_stage import parse_seeds
+    from runlab.overrides import apply_overrides
     from runlab.robot import load_g1
     from runlab.sim.config import load_sim_config
     from runlab.sim.feasibility_report import prior_feasibility
+    from runlab.threads import set_torch_threads
 
     started = time.time()
     run_dir = find_run(ctx)
@@ -113,8 +113,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     raw = dict(info["config_values"])
     if opts.get("config"):  # evaluate with another config's [eval] section (the model is fixed)
         raw["eval"] = load_toml(opts["config"]).get("eval", {})
-    cfg = config_from_raw(apply_overrides(raw, opts.get("set") or []))
-    torch.set_num_threads(cfg.train.threads)
+    cfg = config_from_raw(apply_overrides(raw, opts.get("set"), cmg_schema()))
+    set_torch_threads(cfg.train.threads)
     version = opts.get("store_version")
     version = info["store_version"] if version is None else version
     split = load_store_split(
@@ -123,6 +123,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         accepted_only=cfg.data.accepted_only,
         command_lowpass_s=cfg.data.command_lowpass_s,
         command_lead_s=cfg.data.command_lead_s,
+        split=config_split(cfg.data),
     )
     g1 = load_g1()
     ref = build_reference(split, cfg, g1)

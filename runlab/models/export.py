@@ -16,12 +16,18 @@ import numpy as np
 import torch
 from torch import nn
 
+from runlab.models.baseline_vae import ConditionalVAE
 from runlab.models.checkpoint import Generator, load_generator
 
 OPSET = 17
 
 
 class RawStep(nn.Module):
+    mean: torch.Tensor  # buffers: the normaliser's
+    std: torch.Tensor
+    cmd_min: torch.Tensor
+    cmd_max: torch.Tensor
+
     def __init__(self, gen: Generator):
         super().__init__()
         self.model = gen.model
@@ -44,7 +50,7 @@ def _inputs(gen: Generator, batch: int, seed: int) -> tuple[torch.Tensor, ...]:
     n = gen.normalizer
     m = n.mean + n.std * torch.randn((batch, n.mean.numel()), generator=g)
     c = n.cmd_min + (n.cmd_max - n.cmd_min) * torch.rand((batch, 3), generator=g)
-    if gen.model.stochastic:
+    if isinstance(gen.model, ConditionalVAE):
         return m, c, torch.randn((batch, gen.model.cfg.latent), generator=g)
     return m, c
 

@@ -14,6 +14,7 @@ steady windows from 0.3 to 3 m/s (4 cm: -0.14; 8 cm: +0.06).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -47,7 +48,8 @@ def foot_track(joint_pos: np.ndarray, g1: G1, fps: float) -> FootTrack:
             placement = pin.updateFramePlacement(model, data, fid)
             pos[t, s] = placement.translation
             sole_z[t, s] = (soles[s] @ placement.rotation.T)[:, 2].min() + placement.translation[2]
-    vel = np.gradient(pos, 1.0 / fps, axis=0) if n > 1 else np.zeros_like(pos)
+    # one axis: one array (numpy's stub also covers the tuple of several axes)
+    vel = cast(np.ndarray, np.gradient(pos, 1.0 / fps, axis=0)) if n > 1 else np.zeros_like(pos)
     return FootTrack(sole_z, pos, vel)
 
 

@@ -18,6 +18,9 @@ UNBOUNDED = 1e6  # finite, so ONNX Min/Max and float16 casts stay well defined
 
 
 class JointRangeBound(nn.Module):
+    low: torch.Tensor  # buffers
+    high: torch.Tensor
+
     def __init__(self, dim: int):
         super().__init__()
         self.register_buffer("low", torch.full((dim,), -UNBOUNDED))

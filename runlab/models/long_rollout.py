@@ -11,12 +11,16 @@ mean, a gait that dies out shrinks the standard deviation.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import torch
-from torch import nn
+
+if TYPE_CHECKING:
+    from runlab.models.checkpoint import MotionModel
 
 
 def free_rollout(
-    model: nn.Module,
+    model: MotionModel,
     start: torch.Tensor,
     command: torch.Tensor,
     *,

@@ -1,4 +1,4 @@
-"""Generator metrics exactly as ``docs/METRICS.md`` defines them: FD_frame, FD_win and L_rec.
+"""Generator metrics exactly as ``docs/metrics.md`` defines them: FD_frame, FD_win and L_rec.
 
 Fréchet distances are computed in float64 and always come with their sample size N and the floor:
 the same statistic between two disjoint halves of the reference data at the same N. Halves are

@@ -1,7 +1,7 @@
 """Feature scaling fit on the training split only: z-score motion, min-max commands.
 
-The std floor (METRICS.md: 0.1) keeps near-constant channels (wrists, a joint held at its limit)
-from turning tiny generator noise into huge z-scores.
+The std floor (docs/metrics.md: 0.1) keeps near-constant channels (wrists, a joint held at its
+limit) from turning tiny generator noise into huge z-scores.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""FD_frame of one generator on one split's clips (METRICS.md "Realism").
+"""FD_frame of one generator on one split's clips (docs/metrics.md "Realism").
 
 The evaluation scores the test split with it; checkpoint selection scores the validation split
 with the same code, so the number an epoch is chosen by is the number the report defines.

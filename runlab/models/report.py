@@ -152,11 +152,37 @@ def motion_table(results: dict[str, Any], kinds: list[str]) -> list[str]:
     return lines
 
 
+def command_label(c: list[float]) -> str:
+    """A velocity command (vx, vy, ωz) as one short label."""
+    return f"({c[0]:g}, {c[1]:g}, {c[2]:g})"
+
+
+def prior_markdown(result: dict[str, Any]) -> list[str]:
+    """``runlab.sim.feasibility_report.prior_feasibility``'s result as a markdown table."""
+    lines = [
+        f"Zero residual, from the standing frame, {result['seconds']:g} s per command; gains "
+        f"{result['gains']}. Randomised rows: mean (worst) over N robots.",
+        "",
+        "| command (vx, vy, ωz) | randomised | N | time to fall s | survived | drift m "
+        "| drift vs command m | tracking err rad (1st s) | saturated joints (worst) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        fall = f"{r['time_to_fall_s']:.2f}"
+        if r["n"] > 1:
+            fall += f" ({r['time_to_fall_min_s']:.2f})"
+        randomized = "yes" if r["randomized"] else "no"
+        lines.append(
+            f"| {command_label(r['command'])} | {randomized} | {r['n']} | {fall} "
+            f"| {r['survived']:.2f} | {r['drift_m']:.2f} | {r['drift_error_m']:.2f} "
+            f"| {r['tracking_error_rad']:.3f} | {', '.join(r['saturated'][:3]) or '-'} |"
+        )
+    return lines
+
+
 def feasibility_section(per_seed: dict[str, Any]) -> list[str]:
     """The residual policy's starting point: the policy simulator's PD controller tracking each
     CMG seed with zero residual (runlab/sim/feasibility.py)."""
-    from runlab.sim.feasibility_report import prior_markdown
-
     if not per_seed:
         return []
     lines = ["", "## Zero-residual feasibility (the residual policy's starting point)", ""]
@@ -222,7 +248,7 @@ def markdown(results: dict[str, Any]) -> str:
     lines += feasibility_section(results.get("feasibility") or {})
     lines += [
         "",
-        "Definitions: docs/METRICS.md. Duty factor and implied speed of generated motion come "
+        "Definitions: docs/metrics.md. Duty factor and implied speed of generated motion come "
         "from fixed-base Pinocchio foot kinematics (runlab/models/gait_metrics.py) and a stance "
         "classifier fit to the training clips' source contacts (runlab/models/stance.py); the "
         "reference table shows the same estimator next to the duty of the source contacts.",

@@ -1,4 +1,4 @@
-"""Long open-loop rollouts (METRICS.md "Stability"): divergence, freeze and drift.
+"""Long open-loop rollouts (docs/metrics.md "Stability"): divergence, freeze and drift.
 
 Every grid command is held for ``stability_s`` seconds from the data's standing frame and from
 test frames. A rollout diverges when any z-score exceeds ``divergence_z``, a joint leaves its MJCF
@@ -93,13 +93,14 @@ def divergence_causes(
     q = traj[..., :29]
     with np.errstate(invalid="ignore"):
         m = cfg.joint_limit_margin
-        joints = ((q < lower - m) | (q > upper + m)).any(axis=1)
+        # (B, 29); np.asarray: numpy types a reduction over an axis as a scalar or an array
+        joints = np.asarray(((q < lower - m) | (q > upper + m)).any(axis=1))
         bound = (q <= lower + BOUND_TOL) | (q >= upper - BOUND_TOL)
         return {
             "at_bound": bound.any(axis=2).mean(axis=1),  # (B,) share of frames with a joint there
             "non_finite": ~np.isfinite(traj).all(axis=(1, 2)),
             "z_score": (np.abs(np.nan_to_num(z, nan=np.inf)) > cfg.divergence_z).any(axis=(1, 2)),
-            "joint_limit": joints.any(axis=1),
+            "joint_limit": np.asarray(joints.any(axis=1)),
             "limit_joints": joints,
         }
 

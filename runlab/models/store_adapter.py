@@ -1,8 +1,9 @@
 """The one adapter from the clip store to :class:`ClipArrays` and its train/val/test split.
 
 Uses the store's own readers (``runlab.datasets.arrays.read_arrays``: columnar, accepted clips and
-their mirrors) and its split (``runlab.datasets.splits``: by a hash of the original clip id), so
-the generator trains and is evaluated on exactly the membership every other stage sees.
+their mirrors) and its split (``runlab.datasets.splits``: by subject or by the source's content
+hash), so with the default settings the generator trains and is evaluated on exactly the
+membership every other stage sees.
 """
 
 from __future__ import annotations
@@ -12,10 +13,11 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from runlab.models.data import Clip, ClipArrays, DataError, Split
+from runlab.datasets.store_config import SplitSettings
+from runlab.models.config import DataConfig
+from runlab.models.data import Clip, ClipArrays, DataError, Split, split_clips, split_settings
 
 COLUMNS = ("joint_pos", "joint_vel", "command", "contact")
-STORE_FPS = 50.0
 
 
 def smooth_commands(command: np.ndarray, fps: float, sigma_s: float) -> np.ndarray:
@@ -43,6 +45,13 @@ def lead_commands(command: np.ndarray, fps: float, lead_s: float) -> np.ndarray:
     ]
 
 
+def config_split(data: DataConfig) -> SplitSettings:
+    """The split a CMG config's ``[data]`` asks for (``split_unit``, the fractions, the seed)."""
+    return split_settings(
+        data.val_fraction, data.test_fraction, data.split_seed, data.split_unit, "[data]"
+    )
+
+
 def load_store_split(
     root: str | Path,
     version: int | str | None = None,
@@ -51,10 +60,11 @@ def load_store_split(
     command_lowpass_s: float = 0.0,
     command_lead_s: float = 0.0,
     joint_names: tuple[str, ...] | None = None,
+    split: SplitSettings | None = None,
 ) -> Split:
-    """Clips of one store version (latest when None) split as the store splits them."""
+    """Clips of one store version (latest when None) split as the store splits them: by
+    ``runlab.datasets.splits.assign_splits`` with ``split`` (default: the store's settings)."""
     from runlab.datasets.arrays import read_arrays
-    from runlab.datasets.splits import splits_of
     from runlab.datasets.store import ClipStore
 
     store = ClipStore(root)
@@ -64,9 +74,11 @@ def load_store_split(
     if arrays.n_clips == 0:
         raise DataError(f"store {root} version {arrays.version} has no usable clips")
     names = _joint_names(arrays.names.get("joint_pos") or None, joint_names)
-    split_names = splits_of(arrays.clips)
     origins = arrays.clips["mirror_of"].to_pylist()
-    clips: dict[str, list[Clip]] = {"train": [], "val": [], "test": []}
+    subjects = arrays.clips["subject"].to_pylist()
+    content = arrays.clips["source_sha256"].to_pylist()
+    fps = _store_rate(arrays.clips["fps"].to_pylist(), root, arrays.version)
+    clips: list[Clip] = []
     for i, cid in enumerate(arrays.clip_ids):
         col = arrays.clip(i)
         clip = Clip(
@@ -74,24 +86,30 @@ def load_store_split(
             col["joint_pos"].astype(np.float64),
             col["joint_vel"].astype(np.float64),
             lead_commands(
-                smooth_commands(col["command"].astype(np.float64), STORE_FPS, command_lowpass_s),
-                STORE_FPS,
+                smooth_commands(col["command"].astype(np.float64), fps, command_lowpass_s),
+                fps,
                 command_lead_s,
             ),
             col["contact"].astype(np.float64),
             origins[i] or "",
+            subjects[i] or "",
+            content[i] or "",
         )
-        clips[str(split_names[i])].append(clip)
+        clips.append(clip)
     source = {"store": str(Path(root).resolve()), "store_version": arrays.version}
-    empty = [k for k, v in clips.items() if not v]
-    if empty:
-        raise DataError(
-            f"store {root} version {arrays.version}: split(s) {empty} have no clips "
-            f"({arrays.n_clips} usable clips); the split is by clip hash "
-            "(assets/store.toml [split]), so small stores need more clips"
-        )
-    part = {k: ClipArrays(tuple(v), STORE_FPS, names, source) for k, v in clips.items()}
-    return Split(part["train"], part["val"], part["test"])
+    return split_clips(
+        ClipArrays(tuple(clips), fps, names, source),
+        settings=split or store.config.split,
+        where=f"store {root} version {arrays.version} ({arrays.n_clips} usable clips)",
+    )
+
+
+def _store_rate(rates: list[float], root: Path | str, version: int) -> float:
+    """The one frame rate of a version's clips (retargeting resamples every clip to it)."""
+    found = sorted({float(r) for r in rates})
+    if len(found) != 1:
+        raise DataError(f"store {root} version {version}: clips at several frame rates {found}")
+    return found[0]
 
 
 def _joint_names(stored: list[str] | None, expected: tuple[str, ...] | None) -> tuple[str, ...]:

@@ -22,7 +22,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from torch import nn
 
-from runlab.models.checkpoint import Generator, build_model
+from runlab.models.checkpoint import Generator, MotionModel, build_model
 from runlab.models.config import SAMPLER_FEATURES, CMGConfig, TrainConfig, section_dict
 from runlab.models.data import (
     NUM_JOINTS,
@@ -45,7 +45,7 @@ console = Console()
 
 
 def rollout_loss(
-    model: nn.Module,
+    model: MotionModel,
     motion: torch.Tensor,
     command: torch.Tensor,
     p_student: float,
@@ -87,7 +87,7 @@ def rollout_loss(
 
 @torch.no_grad()
 def generated_rollout_mse(
-    model: nn.Module, motion: torch.Tensor, command: torch.Tensor, teacher: bool, seed: int = 0
+    model: MotionModel, motion: torch.Tensor, command: torch.Tensor, teacher: bool, seed: int = 0
 ) -> float:
     """Validation: the generation path (prior samples for a CVAE), teacher-forced or open loop."""
     gen = torch.Generator().manual_seed(seed)
@@ -241,7 +241,7 @@ class Trainer:
         torch.manual_seed(seed)
         sizes = section_dict(cfg.model if kind == "cmg" else cfg.baseline)
         self.model = build_model(kind, sizes)
-        if getattr(self.model, "bound", None) is not None:
+        if self.model.bound is not None:
             self.model.bound.set_range(*self._joint_range_z())
         self.optimizer = torch.optim.AdamW(
             self.model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay
@@ -307,11 +307,11 @@ class Trainer:
         )
 
     def _batch(self, idx: np.ndarray, long: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        w, m, c = (
-            (self.long_w, self.long_m, self.long_c)
-            if long
-            else (self.train_w, self.train_m, self.train_c)
-        )
+        if long:  # drawn only when long rollouts are configured, which made these
+            assert self.long_w is not None and self.long_m is not None and self.long_c is not None
+            w, m, c = self.long_w, self.long_m, self.long_c
+        else:
+            w, m, c = self.train_w, self.train_m, self.train_c
         rows = torch.from_numpy(w.starts[idx][:, None] + np.arange(w.length)[None, :])
         return m[rows], c[rows]
 
@@ -398,17 +398,18 @@ class Trainer:
             "epoch": epoch,
             "joint_names": list(self.joint_names),
             "config_hash": self.cfg.hash,
+            "fps": self.cfg.fps,  # the rate it steps at: the simulator's control rate must match
         }
         Generator(self.evaluated, self.normalizer, self.standing, meta).save(path)
 
     @property
-    def evaluated(self) -> nn.Module:
+    def evaluated(self) -> MotionModel:
         """The weights validation scores and the exported generator carries."""
         return self.average.model if self.average is not None else self.model
 
     # --- loop --------------------------------------------------------------------------------
 
-    def train_epoch(self, bar: Progress | None = None, task: Any = None) -> dict[str, float]:
+    def train_epoch(self, bar: Progress | None = None, task: Any = None) -> dict[str, float | str]:
         tc = self.train_cfg
         p = student_probability(self.epoch, tc.schedule)
         self.model.train()
@@ -516,7 +517,11 @@ class Trainer:
         with Progress(*columns, console=console, disable=not self.progress, transient=True) as bar:
             while self.epoch < last:
                 task = bar.add_task("", total=tc.iterations_per_epoch, ep=self.epoch + 1)
-                row = {"epoch": self.epoch + 1, **self.train_epoch(bar, task), **self.validate()}
+                row: dict[str, Any] = {
+                    "epoch": self.epoch + 1,
+                    **self.train_epoch(bar, task),
+                    **self.validate(),
+                }
                 candidate = self._candidate(row)
                 bar.remove_task(task)
                 self.history.append(row)

@@ -17,6 +17,7 @@ from typing import Any
 from rich.console import Group
 from rich.table import Table
 
+from runlab.config import ConfigError
 from runlab.paths import runs_dir, store_dir
 from runlab.stages import StageContext
 
@@ -31,13 +32,13 @@ def parse_seeds(text: str | None) -> tuple[int, ...] | None:
 
 
 def resolve_config(ctx: StageContext):
-    from runlab.models.config import apply_overrides, config_from_raw, load_cmg_config
+    from runlab.models.config import config_from_raw, load_cmg_config
 
     opts = ctx.options
     cfg = load_cmg_config(opts.get("config") or "cmg.toml", opts.get("set") or [])
     seeds = parse_seeds(opts.get("seeds"))
     if seeds:
-        cfg = config_from_raw(apply_overrides(cfg.raw, [f"seeds={json.dumps(list(seeds))}"]))
+        cfg = config_from_raw({**cfg.raw, "seeds": list(seeds)})
     return cfg
 
 
@@ -47,12 +48,13 @@ def run(ctx: StageContext) -> dict[str, Any]:
     import runlab
     from runlab.datasets.store import git_commit
     from runlab.models.export import export_onnx
-    from runlab.models.store_adapter import load_store_split
+    from runlab.models.store_adapter import config_split, load_store_split
     from runlab.models.train_cmg import Trainer
+    from runlab.threads import set_torch_threads
 
     opts = ctx.options
     cfg = resolve_config(ctx)
-    torch.set_num_threads(cfg.train.threads)
+    set_torch_threads(cfg.train.threads)
     store = Path(opts.get("store") or store_dir(ctx.data_root))
     split = load_store_split(
         store,
@@ -60,11 +62,17 @@ def run(ctx: StageContext) -> dict[str, Any]:
         accepted_only=cfg.data.accepted_only,
         command_lowpass_s=cfg.data.command_lowpass_s,
         command_lead_s=cfg.data.command_lead_s,
+        split=config_split(cfg.data),
     )
     version = split.train.source["store_version"]
+    if split.train.fps != cfg.fps:  # the generator steps once per stored frame
+        raise ConfigError(
+            f"CMG fps {cfg.fps:g} Hz differs from the store's frame rate {split.train.fps:g} Hz "
+            f"(store {store}, version {version})"
+        )
     name = opts.get("run_name") or f"v{version}-{cfg.hash[:8]}"
     out = runs_dir(ctx.data_root, "train-cmg") / name
-    meta = {"store": str(store.resolve()), "store_version": version}
+    meta = {"store": str(store.resolve()), "store_version": version, "store_fps": split.train.fps}
     started = time.time()
     generators, sampler_report = [], None
     for kind in cfg.models:
@@ -103,6 +111,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
             k: {**v, "clip_ids": [c.clip_id for c in getattr(split, k).clips]}
             for k, v in split.counts().items()
         },
+        "split_units": split.train.source.get("split"),  # the unit used and units per split
         "sampler": sampler_report,
         "generators": generators,
         "onnx": onnx,

@@ -6,8 +6,10 @@ import copy
 from dataclasses import dataclass
 from typing import Any
 
-from runlab.config import ConfigError, config_hash, load_toml
-from runlab.models.config import apply_overrides
+from runlab.config import ConfigError, load_toml
+from runlab.config_canonical import canonical_hash
+from runlab.config_schema import Open, Schema, file_label, merge, template_of
+from runlab.overrides import Overrides, apply_overrides, deep_merge
 from runlab.sim.variants import Variant, variant_from_config
 
 _TOP = {
@@ -39,8 +41,14 @@ class PolicyConfig:
     def eval(self) -> dict[str, Any]:
         return self.raw["eval"]
 
+    def canonical(self) -> dict[str, Any]:
+        """The values with each variant's switches filled in to their defaults: what
+        ``hash`` covers, so writing a default down does not rename a run."""
+        variants = {n: variant_from_config(n, self.raw["variants"]) for n in self.raw["variants"]}
+        return {**self.raw, "variants": variants}
+
     def hash(self) -> str:
-        return config_hash(self.raw)
+        return canonical_hash(self)
 
     def runner_cfg(self, run_name: str) -> dict[str, Any]:
         """The dict ``rsl_rl.runners.OnPolicyRunner`` takes (rsl-rl-lib 6.1 layout)."""
@@ -58,25 +66,23 @@ class PolicyConfig:
         return cfg
 
 
-def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in top.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
+def _file_raw(name: str) -> dict[str, Any]:
+    raw = load_toml("policy.toml")
+    return raw if name == "policy.toml" else deep_merge(raw, load_toml(name))
 
 
-def load_policy_config(
-    name: str = "policy.toml", overrides: list[str] | None = None
-) -> PolicyConfig:
+def policy_schema(name: str = "policy.toml", raw: dict[str, Any] | None = None) -> Schema:
+    """The keys of ``policy.toml`` (under ``name``, and ``raw``: a stored run's configuration);
+    ``[variants]`` holds tables of the variant switches under names the user picks."""
+    variant = {**template_of(Variant), "reward_weights": Open(0.0)}
+    template = merge(raw or {}, _file_raw(name), {"variants": Open(variant)})
+    return Schema(template, file_label(name), example="train.iterations=20")
+
+
+def load_policy_config(name: str = "policy.toml", overrides: Overrides = None) -> PolicyConfig:
     """Load a policy config. Any file other than the default is laid over ``policy.toml``, so a
     paper-scale config only says what it changes."""
-    raw = load_toml("policy.toml")
-    if name != "policy.toml":
-        raw = _merge(raw, load_toml(name))
-    raw = apply_overrides(raw, overrides)
+    raw = apply_overrides(_file_raw(name), overrides, policy_schema(name))
     unknown = set(raw) - _TOP
     if unknown:
         raise ConfigError(f"{name}: unknown top-level keys {sorted(unknown)}")

@@ -22,25 +22,25 @@ def find_policy_run(ctx: StageContext) -> Path:
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
-    import torch
-
     from runlab.models.checkpoint import load_generator
-    from runlab.models.config import apply_overrides
     from runlab.models.store_adapter import load_store_split
+    from runlab.overrides import apply_overrides
     from runlab.paths import store_dir
     from runlab.policy import plots
-    from runlab.policy.config import PolicyConfig
+    from runlab.policy.config import PolicyConfig, policy_schema
     from runlab.policy.evaluate import evaluate_variant, reference_halves
     from runlab.policy.train_stage import progress_bar
     from runlab.sim.config import SimConfig
     from runlab.sim.model import build_sim_model
+    from runlab.threads import set_torch_threads
 
     run_dir = find_policy_run(ctx)
     info = json.loads((run_dir / "run.json").read_text())
     overrides = list(ctx.options.get("set") or [])
-    pcfg = PolicyConfig(apply_overrides(info["policy_config"], overrides))
+    raw = info["policy_config"]
+    pcfg = PolicyConfig(apply_overrides(raw, overrides, policy_schema(raw=raw)))
     sim_cfg = SimConfig(info["sim_config"])
-    torch.set_num_threads(int(pcfg.train["torch_threads"]))
+    set_torch_threads(int(pcfg.train["torch_threads"]))
     gen = load_generator(info["generator"])
     store = Path(ctx.options.get("store") or store_dir(ctx.data_root))
     split = load_store_split(store, info.get("store_version"))
@@ -156,8 +156,8 @@ def markdown_report(results: dict[str, Any], meta: dict[str, Any]) -> str:
         f"{meta['store_version']}). Policy seed {meta['policy_seed']}, CMG seed {meta['cmg_seed']} "
         "(one training seed per variant at this budget).",
         "",
-        "Metrics as METRICS.md defines them: E_qpos/E_qvel per-joint mean absolute error to the "
-        "CMG "
+        "Metrics as docs/metrics.md defines them: E_qpos/E_qvel per-joint mean absolute error to "
+        "the CMG "
         "reference under the same commands (for w/o CMG, the CMG run open-loop alongside), E_vel "
         "mean ‖v_xy − c_xy‖ after the first second, FD_frame of rollout frames against the store's "
         "test frames with the floor at the same N, survival = share of episodes without a fall.",

@@ -1,5 +1,5 @@
 """Evaluate trained policy variants: fixed command schedules, randomisation off and on, the
-METRICS.md metrics, and every episode logged to MCAP."""
+docs/metrics.md metrics, and every episode logged to MCAP."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The METRICS.md policy metrics over recorded episodes (pure numpy, masked by ``valid``).
+"""The docs/metrics.md policy metrics over recorded episodes (pure numpy, masked by ``valid``).
 
 E_qpos / E_qvel: per-joint mean absolute error to the prior's reference under the same command
 (rad, rad/s). E_vel: mean norm of the planar velocity error ‖v_xy − c_xy‖ (m/s) after the first

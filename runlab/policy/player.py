@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,6 +83,7 @@ def play(
     commands: np.ndarray,
     residual: bool = True,
     viewer: bool = False,
+    actor_reference: bool = False,
 ) -> PlayerResult:
     """Run ``len(commands)`` control steps; stops early on a fall."""
     m = sim.model
@@ -107,7 +107,7 @@ def play(
     rec: dict[str, list[np.ndarray]] = {
         k: [] for k in PlayerResult.__dataclass_fields__ if k not in ("steps", "fell")
     }
-    handle = mujoco.viewer.launch_passive(m, d) if viewer else None  # type: ignore[attr-defined]
+    handle = mujoco.viewer.launch_passive(m, d) if viewer else None
     ref = cmg(commands[0]) if cmg else np.r_[q_default.numpy(), np.zeros(29)]
     fell = False
     for t in range(len(commands)):
@@ -122,10 +122,10 @@ def play(
             qd=qvel[:, 6:],
             last_action=torch.as_tensor(last_action[None]),
             v_b=frames.rotate_inverse(quat, qvel[:, :3]),
-            q_ref=None,
-            qd_ref=None,  # type: ignore[arg-type]
+            q_ref=torch.as_tensor(ref[None, :29], dtype=torch.float32),
+            qd_ref=torch.as_tensor(ref[None, 29:], dtype=torch.float32),
         )
-        obs = actor_observation(x, q_default)[0].numpy()
+        obs = actor_observation(x, q_default, actor_reference)[0].numpy()
         a = np.clip(policy(obs), -10.0, 10.0)
         base = ref[:29] if residual else q_default.numpy()
         target = np.clip(base + scale * a, lower, upper)
@@ -187,6 +187,7 @@ def find_artifacts(policy_run: Path, variant: str) -> dict[str, Any]:
         "sim_config": SimConfig(info["sim_config"]).with_overrides(["randomization.enabled=false"]),
         "residual": v.get("residual", True),
         "use_cmg": v.get("use_cmg", True),
+        "actor_reference": v.get("actor_reference", False),
     }
 
 
@@ -195,9 +196,6 @@ def main(argv: list[str] | None = None) -> None:
     from runlab.sim.episode import EpisodeLog
     from runlab.sim.mcap_log import write_episode
 
-    shared = Path(__file__).resolve().parents[3] / "shared" / "menagerie"
-    if "MENAGERIE_ROOT" not in os.environ and shared.is_dir():
-        os.environ["MENAGERIE_ROOT"] = str(shared)
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy-run", type=Path, required=True, help="a train-policy run folder")
     ap.add_argument("--variant", default="run")
@@ -214,7 +212,17 @@ def main(argv: list[str] | None = None) -> None:
     commands = np.repeat(args.command[None], steps, 0)
     cmg = art["cmg"] if art["use_cmg"] else None
     start = gen.standing.numpy().astype(np.float64)
-    result = play(sim, cfg, art["policy"], cmg, start, commands, art["residual"], args.viewer)
+    result = play(
+        sim,
+        cfg,
+        art["policy"],
+        cmg,
+        start,
+        commands,
+        art["residual"],
+        args.viewer,
+        art["actor_reference"],
+    )
     speed = result.velocity[max(0, result.steps // 4) :, 0].mean() if result.steps else float("nan")
     print(
         f"{args.variant}: {result.steps} steps ({result.steps * cfg.control_dt:.1f} s), "

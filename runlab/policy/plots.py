@@ -4,6 +4,7 @@ and the velocity error per commanded-speed bin."""
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,7 @@ def _setting_label(setting: str) -> str:
     return setting.replace("_", " ").replace("randomization", "randomisation")
 
 
-def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path) -> Path:
+def speed_tracking(ramps: Mapping[str, Mapping[str, Mapping[str, np.ndarray]]], path: Path) -> Path:
     """``ramps[variant][setting]`` holds command, velocity and valid of the ramp episode."""
     settings = sorted({s for r in ramps.values() for s in r})
     fig, axes = plt.subplots(1, len(settings), figsize=(6 * len(settings), 4), squeeze=False)
@@ -54,8 +55,9 @@ def speed_tracking(ramps: dict[str, dict[str, np.lib.npyio.NpzFile]], path: Path
 
 
 def reward_curves(histories: dict[str, Path], path: Path) -> Path:
-    """Training efficiency (METRICS.md): mean return of the episodes that ended in each iteration
-    against environment steps and wall-clock, and their mean length (time to fall or time-out)."""
+    """Training efficiency (docs/metrics.md): mean return of the episodes that ended in each
+    iteration against environment steps and wall-clock, and their mean length (time to fall or
+    time-out)."""
     fig, (a, b, c) = plt.subplots(1, 3, figsize=(15, 4))
     for variant, hpath in histories.items():
         history = json.loads(Path(hpath).read_text())["history"]

@@ -45,8 +45,9 @@ _FIELDS = (
 def policy_act_fn(policy: torch.nn.Module) -> ActFn:
     """Deterministic actions from an rsl_rl model, its recurrent state reset first."""
     policy.eval()
-    if hasattr(policy, "reset"):
-        policy.reset()
+    reset = getattr(policy, "reset", None)
+    if callable(reset):
+        reset()
 
     def act(obs) -> torch.Tensor:
         with torch.inference_mode():
@@ -88,7 +89,7 @@ def run_episodes(
         ended = dones.cpu().numpy().astype(bool) & alive
         fell |= ended & r.terminated.cpu().numpy().astype(bool)
         alive &= ~ended
-        if progress is not None:
+        if progress is not None and task is not None:
             progress.advance(task)
         if not alive.any():
             valid = valid[:, : t + 1]

@@ -1,5 +1,6 @@
-"""The fixed command schedules of the evaluation (METRICS.md): constant speeds across the range,
-a 0 → peak → 0 m/s ramp and a turn. Each is a (T, 3) array of (vx, vy, ωz) per control step."""
+"""The fixed command schedules of the evaluation (docs/metrics.md): constant speeds across the
+range, a 0 → peak → 0 m/s ramp and a turn. Each is a (T, 3) array of (vx, vy, ωz) per control
+step."""
 
 from __future__ import annotations
 

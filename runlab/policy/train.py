@@ -25,6 +25,7 @@ from runlab.policy.rollout import policy_act_fn, run_episodes
 from runlab.sim.config import SimConfig
 from runlab.sim.env import G1Env
 from runlab.sim.model import SimModel, build_sim_model
+from runlab.threads import resolve_threads
 
 
 def check_schedule(n: int, vx_max: float = 2.5):
@@ -192,7 +193,11 @@ def train_variant(
                 raise WallTimeReached(f"{wall:.0f} s")
 
         runner.iteration_callbacks.append(on_iteration)
-        _split_threads(runner, int(t["torch_threads"]), int(envc.get("collect_torch_threads", 1)))
+        _split_threads(
+            runner,
+            resolve_threads(int(t["torch_threads"])),
+            resolve_threads(int(envc.get("collect_torch_threads", 1))),
+        )
         if total > done:
             try:
                 with contextlib.redirect_stdout(log):

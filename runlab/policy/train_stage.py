@@ -28,22 +28,36 @@ def cmg_run_dir(ctx: StageContext) -> Path:
     return find_run(StageContext(ctx.data_root, {"run": opts.get("cmg_run")}))
 
 
+SIM_SECTIONS = ("sim", "rewards", "randomization")
+
+
+def train_policy_schema(name: str = "policy.toml"):
+    """One schema for ``--set``: the policy config's keys and the simulator's (under ``sim.``,
+    ``rewards.`` and ``randomization.``), so a typo's nearest keys come from both."""
+    from runlab.config_schema import Schema, merge
+    from runlab.policy.config import policy_schema
+    from runlab.sim.config import sim_schema
+
+    policy, sim = policy_schema(name), sim_schema()
+    files = {**{k: policy.file for k in policy.template}, **sim.files}
+    return Schema(merge(policy.template, sim.template), policy.file, files, policy.example)
+
+
 def resolve(ctx: StageContext):
+    from runlab.overrides import check_overrides
     from runlab.policy.config import load_policy_config
     from runlab.sim.config import load_sim_config
 
     opts = ctx.options
+    name = opts.get("config") or "policy.toml"
     overrides = list(opts.get("set") or [])
-    sim_overrides = [o for o in overrides if o.split(".")[0] in ("sim", "rewards", "randomization")]
+    check_overrides(overrides, train_policy_schema(name))
+    sim_overrides = [o for o in overrides if o.split(".")[0].strip() in SIM_SECTIONS]
     policy_overrides = [o for o in overrides if o not in sim_overrides]
-    pcfg = load_policy_config(opts.get("config") or "policy.toml", policy_overrides)
     if opts.get("variants"):
         names = [v.strip() for v in str(opts["variants"]).split(",") if v.strip()]
-        pcfg = load_policy_config(
-            opts.get("config") or "policy.toml",
-            [*policy_overrides, f"run_variants={json.dumps(names)}"],
-        )
-    return pcfg, load_sim_config(sim_overrides)
+        policy_overrides.append(f"run_variants={json.dumps(names)}")
+    return load_policy_config(name, policy_overrides), load_sim_config(sim_overrides)
 
 
 def generator_path(cmg_dir: Path, seed: int) -> Path:
@@ -66,14 +80,13 @@ def progress_bar() -> Progress:
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
-    import torch
-
     from runlab.models.checkpoint import load_generator
     from runlab.policy.train import train_variant
     from runlab.sim.model import build_sim_model
+    from runlab.threads import set_torch_threads
 
     pcfg, sim_cfg = resolve(ctx)
-    torch.set_num_threads(int(pcfg.train["torch_threads"]))
+    set_torch_threads(int(pcfg.train["torch_threads"]))
     cmg_dir = cmg_run_dir(ctx)
     gen_path = generator_path(cmg_dir, int(pcfg.raw["cmg_seed"]))
     gen = load_generator(gen_path)

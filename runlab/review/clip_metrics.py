@@ -1,7 +1,7 @@
 """Per-frame quality signals of a stored clip, so a bad clip shows *where* it is bad.
 
-The store keeps per-clip aggregates (METRICS.md); these are the per-frame quantities behind them,
-computed from the stored motion through the robot's own kinematics.
+The store keeps per-clip aggregates (docs/metrics.md); these are the per-frame quantities behind
+them, computed from the stored motion through the robot's own kinematics.
 """
 
 from __future__ import annotations
@@ -40,6 +40,6 @@ def joint_step_rad(joint_pos: np.ndarray) -> np.ndarray:
 
 def self_collision(clip: StoredClip) -> np.ndarray:
     """(T,) 1 where two non-adjacent robot bodies touch (the metric's own collision pass)."""
-    from runlab.pipeline.quality import self_collision_frames
+    from runlab.pipeline.retarget.quality import self_collision_frames
 
     return self_collision_frames(clip.qpos).astype(np.float64)

@@ -130,7 +130,8 @@ def data_windows(
                 continue
             score = np.where(ok, np.linalg.norm(gap, axis=1), np.inf)
             w = int(np.argmin(score))
-            if best[k] is None or score[w] < best[k][0]:
+            held = best[k]
+            if held is None or score[w] < held[0]:
                 best[k] = (float(score[w]), ci, int(starts[w]))
     out: list[MotionLane | None] = []
     for pick in best:

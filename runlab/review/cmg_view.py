@@ -124,13 +124,13 @@ def record_cmg(
         send_scalars(rec, bp.RAMP_COMMAND, ramp_tl, sweep.ramp.command, ["vx", "vy", "wz"])
         idx = [g1.joint_index(j) for j in c["ramp_joints"]]
         send_scalars(rec, bp.RAMP_JOINTS, ramp_tl, sweep.ramp.joint_pos[:, idx], c["ramp_joints"])
-        if gen_q:
+        if gen_q and grid_tl is not None:
             gpos, gquat = _poses(g1, gen_q)
             log_robot(rec, bp.GRID_GENERATED, geometry, config.color("generated"))
             send_instance_poses(rec, bp.GRID_GENERATED, geometry, grid_tl, gpos, gquat)
             pelvis = gpos[:, :, geometry.body_names.index("pelvis")]
             _labels(rec, grid_tl, pelvis, [g.label for g in sweep.grid])
-        if data_q:
+        if data_q and grid_tl is not None:
             dpos, dquat = _poses(g1, data_q)
             log_robot(rec, bp.GRID_DATA, geometry, config.color("data"))
             send_instance_poses(rec, bp.GRID_DATA, geometry, grid_tl, dpos, dquat)

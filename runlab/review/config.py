@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import copy
-import json
 from dataclasses import dataclass
 from typing import Any
 
 from runlab.config import ConfigError, config_hash, load_toml
+from runlab.config_schema import Schema, file_label
+from runlab.overrides import Overrides, apply_overrides
 
 REVIEW_CONFIG = "review.toml"
 
@@ -32,29 +32,11 @@ class ReviewConfig:
         return config_hash(self.raw)
 
 
-def parse_value(text: str) -> Any:
-    """A command-line value: JSON when it parses (numbers, lists, booleans), else the string."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
+def review_schema() -> Schema:
+    return Schema(load_toml(REVIEW_CONFIG), file_label(REVIEW_CONFIG), example="clips.count=10")
 
 
-def load_review_config(overrides: list[str] | None = None) -> ReviewConfig:
-    """``assets/review.toml`` with ``KEY=VALUE`` overrides; an unknown key is an error, so a typo
+def load_review_config(overrides: Overrides = None) -> ReviewConfig:
+    """``assets/review.toml`` with ``--set`` overrides; an unknown key is an error, so a typo
     never silently changes nothing."""
-    raw = copy.deepcopy(load_toml(REVIEW_CONFIG))
-    for item in overrides or []:
-        if "=" not in item:
-            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. clips.count=10")
-        key, value = item.split("=", 1)
-        *parents, leaf = key.strip().split(".")
-        node = raw
-        for part in parents:
-            if not isinstance(node.get(part), dict):
-                raise ConfigError(f"--set {key}: {REVIEW_CONFIG} has no section {part!r}")
-            node = node[part]
-        if leaf not in node:
-            raise ConfigError(f"--set {key}: {REVIEW_CONFIG} has no key {leaf!r}")
-        node[leaf] = parse_value(value)
-    return ReviewConfig(raw)
+    return ReviewConfig(apply_overrides(load_toml(REVIEW_CONFIG), overrides, review_schema()))

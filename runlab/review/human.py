@@ -45,7 +45,7 @@ class HumanOverlay:
 
     def mirrored(self) -> HumanOverlay:
         """Reflected through the x-z plane, left and right swapped, as curation mirrors clips."""
-        from runlab.pipeline.curation_mirror import POS, body_permutation
+        from runlab.pipeline.curate.mirror import POS, body_permutation
 
         perm = body_permutation(self.human_names)
         return HumanOverlay(
@@ -59,7 +59,7 @@ class HumanOverlay:
 
 
 def _body_models(row: dict[str, Any], data_root: Path) -> tuple[Path, bool]:
-    from runlab.pipeline.body_model import resolve_body_model_folder
+    from runlab.pipeline.sources.body_model import resolve_body_model_folder
 
     stored = row.get("body_model")
     if stored and stored != "synthetic":
@@ -70,11 +70,11 @@ def _body_models(row: dict[str, Any], data_root: Path) -> tuple[Path, bool]:
 def recompute_human(row: dict[str, Any], data_root: Path, g1: G1, config=None) -> HumanOverlay:
     """The overlay of one stored clip (``row`` from the ``clips`` table)."""
     from runlab.config import config_hash, file_sha256
-    from runlab.pipeline.batch import classify
-    from runlab.pipeline.clip_job import ClipJob, _human_skeleton
-    from runlab.pipeline.retarget_config import load_retarget_config
-    from runlab.pipeline.scale_fit import fit_scale
-    from runlab.pipeline.targets import build_targets
+    from runlab.pipeline.retarget.batch import classify
+    from runlab.pipeline.retarget.clip_job import ClipJob, _human_skeleton
+    from runlab.pipeline.retarget.config import load_retarget_config
+    from runlab.pipeline.retarget.scale_fit import fit_scale
+    from runlab.pipeline.retarget.targets import build_targets
 
     source = Path(row["source_file"])
     if not source.is_file():

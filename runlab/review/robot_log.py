@@ -33,6 +33,8 @@ def shape_archetype(shape: GeomShape, rgba: RGBA | None = None) -> rr.AsComponen
     color = _rgba8(shape, rgba)
     quat = [xyzw(shape.quat)]
     if shape.kind == "mesh":
+        if shape.vertices is None:
+            raise ValueError(f"mesh geom {shape.name!r} has no vertices")
         return rr.Mesh3D(
             vertex_positions=shape.vertices,
             triangle_indices=shape.faces,

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -23,6 +23,9 @@ from runlab.review.robot_log import log_robot, send_body_poses
 from runlab.review.robot_model import RobotGeometry, body_poses
 from runlab.review.timeline import Timeline, send_scalars
 from runlab.robot import G1
+
+if TYPE_CHECKING:
+    from runlab.sim.episode import EpisodeLog
 
 
 @dataclass(frozen=True)
@@ -41,6 +44,23 @@ class PolicyRollout:
     @property
     def n_frames(self) -> int:
         return int(self.qpos.shape[0])
+
+    @classmethod
+    def from_episode(cls, episode: EpisodeLog) -> PolicyRollout:
+        """An evaluation episode as the view's input; the total reward is drawn beside its terms."""
+        rewards = dict(episode.reward_terms)
+        rewards.setdefault("total", episode.reward)
+        meta = {**episode.meta, "fell": episode.fell, "steps": episode.n_steps}
+        return cls(
+            episode.name,
+            episode.fps,
+            episode.qpos,
+            episode.q_ref,
+            episode.command,
+            episode.velocity,
+            rewards,
+            meta,
+        )
 
 
 def record_rollout(
@@ -98,4 +118,4 @@ def load_rollouts(folder_or_files: str | Path | Iterable[str | Path]) -> list[Po
     episodes = []
     for item in map(Path, items):
         episodes.extend(read_episodes(item) if item.is_dir() else [read_episode(item)])
-    return [episode.to_policy_rollout() for episode in episodes]
+    return [PolicyRollout.from_episode(episode) for episode in episodes]

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from runlab.config import config_hash, load_toml
-from runlab.models.config import apply_overrides
+from runlab.config_schema import Schema, file_label, merge
+from runlab.overrides import Overrides, apply_overrides
 
 SIM_FILES = {
     "sim": "sim/g1.toml",
@@ -54,11 +55,24 @@ class SimConfig:
     def hash(self) -> str:
         return config_hash(self.raw)
 
-    def with_overrides(self, overrides: list[str] | None) -> SimConfig:
-        return SimConfig(apply_overrides(self.raw, overrides))
+    def with_overrides(self, overrides: Overrides) -> SimConfig:
+        return SimConfig(apply_overrides(self.raw, overrides, sim_schema(self.raw)))
 
 
-def load_sim_config(overrides: list[str] | None = None) -> SimConfig:
+def sim_schema(raw: dict[str, Any] | None = None) -> Schema:
+    """The three files' keys (each top-level key names its file), plus ``raw``'s (a stored run's
+    configuration); an actuator group may set its own ``natural_frequency_hz``."""
+    files = {key: load_toml(name) for key, name in SIM_FILES.items()}
+    optional = {"sim": {"actuation": {"groups": [{"natural_frequency_hz": 0.0}]}}}
+    return Schema(
+        merge(raw or {}, files, optional),
+        file_label(SIM_FILES["sim"]),
+        {key: file_label(name) for key, name in SIM_FILES.items()},
+        example="sim.episode.length_s=10",
+    )
+
+
+def load_sim_config(overrides: Overrides = None) -> SimConfig:
     """The default simulator configuration; overrides as ``sim.episode.length_s=10``."""
     raw = {key: load_toml(name) for key, name in SIM_FILES.items()}
-    return SimConfig(apply_overrides(raw, overrides))
+    return SimConfig(apply_overrides(raw, overrides, sim_schema()))

@@ -10,6 +10,7 @@ physics backend is swappable (C MuJoCo threads or MuJoCo Warp); everything else 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -17,6 +18,9 @@ import torch
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from runlab.config import ConfigError
+from runlab.control import COMMAND_AXES, command_box, frame_rate
+from runlab.joints import MOTION_DIM, NUM_JOINTS
 from runlab.models.checkpoint import Generator
 from runlab.models.inference import CMGRuntime
 from runlab.robot import match_joints
@@ -39,6 +43,37 @@ from runlab.sim.state import PhysicsParams
 from runlab.sim.variants import Variant
 
 ACTION_CLIP = 10.0  # raw policy outputs beyond this are clipped before scaling
+RATE_TOLERANCE_HZ = 1e-6
+BOX_TOLERANCE = 1e-5  # the generator's box is stored as float32
+
+
+def check_generator_fits(cfg: SimConfig, generator: Generator | None) -> None:
+    """The simulator must step at the generator's rate and the store's, and command only what
+    the generator was trained on: otherwise its reference runs at the wrong speed or is asked
+    for motion it never saw. One ``ConfigError`` line naming both values."""
+    control_hz = 1.0 / cfg.control_dt
+    meta = generator.meta if generator is not None else {}
+    rates = {
+        "the CMG run's fps": meta.get("fps"),
+        "the clip store's frame rate": meta.get("store_fps", frame_rate()),
+    }
+    for what, hz in rates.items():
+        if hz is not None and abs(float(hz) - control_hz) > RATE_TOLERANCE_HZ:
+            raise ConfigError(
+                f"simulator control rate {control_hz:g} Hz (assets/sim/g1.toml [physics] "
+                f"1 / (timestep * decimation)) differs from {what}, {float(hz):g} Hz"
+            )
+    if generator is None:
+        return
+    lo, hi = command_box(cfg.sim["commands"])
+    trained_lo = generator.normalizer.cmd_min.tolist()
+    trained_hi = generator.normalizer.cmd_max.tolist()
+    for axis, a, b, ta, tb in zip(COMMAND_AXES, lo, hi, trained_lo, trained_hi, strict=True):
+        if a < ta - BOX_TOLERANCE or b > tb + BOX_TOLERANCE:
+            raise ConfigError(
+                f"simulator command box {axis} [{a:g}, {b:g}] (assets/sim/g1.toml [commands]) "
+                f"is not within the box the CMG was trained on, {axis} [{ta:g}, {tb:g}]"
+            )
 
 
 @dataclass
@@ -55,9 +90,9 @@ class StepRecord:
     action: torch.Tensor
     joint_target: torch.Tensor
     reward: torch.Tensor
+    terminated: torch.Tensor
+    time_out: torch.Tensor
     terms: dict[str, torch.Tensor] = field(default_factory=dict)
-    terminated: torch.Tensor | None = None
-    time_out: torch.Tensor | None = None
 
 
 class G1Env(VecEnv):
@@ -73,11 +108,12 @@ class G1Env(VecEnv):
         device: str = "cpu",
         sim: SimModel | None = None,
     ):
+        check_generator_fits(cfg, generator)  # before anything is built
         self.cfg = cfg.raw
         self.sim_cfg = cfg
         self.variant = variant
         self.num_envs = num_envs
-        self.num_actions = 29
+        self.num_actions = NUM_JOINTS
         self.device = device
         dev = self.dev = torch.device(device)
         self.max_episode_length = cfg.episode_steps
@@ -97,13 +133,18 @@ class G1Env(VecEnv):
         standing = (
             generator.standing.float()
             if generator is not None
-            else torch.as_tensor(np.r_[g1.default_qpos("default")[7:], np.zeros(29)]).float()
+            else torch.as_tensor(
+                np.r_[g1.default_qpos("default")[7:], np.zeros(NUM_JOINTS)]
+            ).float()
         )
-        f32 = {"dtype": torch.float32, "device": dev}
-        self.q_default = torch.as_tensor(g1.default_qpos("default")[7:], **f32)
-        self.lower = torch.as_tensor(g1.lower, **f32)
-        self.upper = torch.as_tensor(g1.upper, **f32)
-        self.action_scale = torch.as_tensor(self.sim.actuation.action_scale, **f32)
+
+        def f32(values: Any) -> torch.Tensor:
+            return torch.as_tensor(values, dtype=torch.float32, device=dev)
+
+        self.q_default = f32(g1.default_qpos("default")[7:])
+        self.lower = f32(g1.lower)
+        self.upper = f32(g1.upper)
+        self.action_scale = f32(self.sim.actuation.action_scale)
         self.reward_spec = self._reward_spec()
         self.reward_dt = self.control_dt if cfg.rewards.get("dt_scale", False) else 1.0
         self.command_schedule = None
@@ -127,7 +168,9 @@ class G1Env(VecEnv):
         robot_start = (
             standing
             if variant.use_cmg
-            else torch.as_tensor(np.r_[g1.default_qpos("default")[7:], np.zeros(29)]).float()
+            else torch.as_tensor(
+                np.r_[g1.default_qpos("default")[7:], np.zeros(NUM_JOINTS)]
+            ).float()
         )
         self.start_qpos, self.start_qvel = self._standing_state(robot_start)
         self.start_motion = standing.to(dev)
@@ -146,12 +189,12 @@ class G1Env(VecEnv):
         )
         # buffers
         n = num_envs
-        self.action = torch.zeros((n, 29), device=dev)
-        self.action_prev = torch.zeros((n, 29), device=dev)
-        self.action_prev2 = torch.zeros((n, 29), device=dev)
-        self.target = torch.zeros((n, 29), device=dev)
-        self.qd_prev = torch.zeros((n, 29), device=dev)
-        self.ref = torch.zeros((n, 58), device=dev)
+        self.action = torch.zeros((n, NUM_JOINTS), device=dev)
+        self.action_prev = torch.zeros((n, NUM_JOINTS), device=dev)
+        self.action_prev2 = torch.zeros((n, NUM_JOINTS), device=dev)
+        self.target = torch.zeros((n, NUM_JOINTS), device=dev)
+        self.qd_prev = torch.zeros((n, NUM_JOINTS), device=dev)
+        self.ref = torch.zeros((n, MOTION_DIM), device=dev)
         self.episode_sums: dict[str, torch.Tensor] = {}
         self.episode_return = torch.zeros(n, device=dev)
         self.finished: list[dict] = []  # per finished episode: return, length, fell
@@ -201,7 +244,7 @@ class G1Env(VecEnv):
         m = self.sim.model
         qpos = np.zeros(m.nq)
         qpos[3] = 1.0
-        qpos[self.sim.qpos_adr] = motion[:29].double().numpy()
+        qpos[self.sim.qpos_adr] = motion[:NUM_JOINTS].double().numpy()
         qpos[2] = self._spawn_height(qpos[self.sim.qpos_adr])
         qvel = np.zeros(m.nv)
         return qpos, qvel
@@ -213,7 +256,7 @@ class G1Env(VecEnv):
         k = len(ids)
         qpos = np.repeat(self.start_qpos[None], k, 0)
         qvel = np.repeat(self.start_qvel[None], k, 0)
-        motion = self.start_motion.expand(k, 58).clone()
+        motion = self.start_motion.expand(k, MOTION_DIM).clone()
         if self.gait_bank is None or self.command_schedule is not None:
             return qpos, qvel, motion
         pick = torch.rand(k, generator=self.gen) < self.gait_start.fraction
@@ -222,12 +265,12 @@ class G1Env(VecEnv):
         cmd = self.commands.command[ids].cpu()[pick]
         frames = self.gait_bank.sample(cmd, self.gen)
         rows = pick.numpy()
-        q = frames[:, :29].double().numpy()
+        q = frames[:, :NUM_JOINTS].double().numpy()
         qpos[np.ix_(rows.nonzero()[0], self.sim.qpos_adr)] = q
         qpos[rows, 2] = [self._spawn_height(qi) for qi in q]
         qvel[rows, 0:2] = cmd[:, :2].double().numpy()  # heading = world x at reset
         qvel[rows, 5] = cmd[:, 2].double().numpy()
-        qvel[rows, 6:] = frames[:, 29:].double().numpy()
+        qvel[rows, 6:] = frames[:, NUM_JOINTS:].double().numpy()
         motion[pick.to(motion.device)] = frames.to(motion.device)
         return qpos, qvel, motion
 
@@ -292,13 +335,13 @@ class G1Env(VecEnv):
         """The CMG's next frame under the current command: the reference of the next action."""
         if self.cmg is None:
             rest = torch.cat([self.q_default, torch.zeros_like(self.q_default)])
-            self.ref[:] = rest.expand(self.num_envs, 58)
+            self.ref[:] = rest.expand(self.num_envs, MOTION_DIM)
             return
         self.ref = self.cmg.step(self.commands.command).clone()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         a = actions.detach().to(self.dev, torch.float32).clamp(-ACTION_CLIP, ACTION_CLIP)
-        q_ref, qd_ref = self.ref[:, :29], self.ref[:, 29:]
+        q_ref, qd_ref = self.ref[:, :NUM_JOINTS], self.ref[:, NUM_JOINTS:]
         base = q_ref if self.variant.residual else self.q_default.expand_as(a)
         target = torch.clamp(base + self.action_scale * a, self.lower, self.upper)
         self.physics.step(target, self.target)
@@ -406,10 +449,10 @@ class G1Env(VecEnv):
             qd=state.qvel[:, 6:],
             last_action=self.action,
             v_b=kin["v_b"],
-            q_ref=self.ref[:, :29],
-            qd_ref=self.ref[:, 29:],
+            q_ref=self.ref[:, :NUM_JOINTS],
+            qd_ref=self.ref[:, NUM_JOINTS:],
         )
-        actor = actor_observation(x, self.q_default)
+        actor = actor_observation(x, self.q_default, self.variant.actor_reference)
         asym = self.variant.asymmetric
         if asym and not self.variant.use_cmg:
             critic = torch.cat([actor, kin["v_b"]], -1)  # no prior to show the critic

@@ -7,12 +7,8 @@ the viewer or in a reader months later.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from runlab.review.rollout_view import PolicyRollout
 
 MetaValue = str | int | float | bool
 
@@ -107,17 +103,6 @@ class EpisodeLog:
     @property
     def n_steps(self) -> int:
         return int(self.time.shape[0])
-
-    def to_policy_rollout(self) -> PolicyRollout:
-        """The rollout view's input; the total reward is drawn beside its terms."""
-        from runlab.review.rollout_view import PolicyRollout
-
-        rewards = dict(self.reward_terms)
-        rewards.setdefault("total", self.reward)
-        meta = {**self.meta, "fell": self.fell, "steps": self.n_steps}
-        return PolicyRollout(
-            self.name, self.fps, self.qpos, self.q_ref, self.command, self.velocity, rewards, meta
-        )
 
 
 def _width(dim: object, n_joints: int) -> int | None:

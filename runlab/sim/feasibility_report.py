@@ -16,9 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from runlab.cli_types import positive_float, positive_int, set_action
 from runlab.config import ConfigError
 from runlab.datasets.errors import StoreError
 from runlab.models.checkpoint import CheckpointError
+from runlab.models.report import command_label
 from runlab.sim.config import SimConfig, load_sim_config
 from runlab.sim.feasibility import (
     clip_references,
@@ -141,31 +143,6 @@ def gains_label(cfg: SimConfig) -> str:
     )
 
 
-def _cmd(c: list[float]) -> str:
-    return f"({c[0]:g}, {c[1]:g}, {c[2]:g})"
-
-
-def prior_markdown(result: dict[str, Any]) -> list[str]:
-    lines = [
-        f"Zero residual, from the standing frame, {result['seconds']:g} s per command; gains "
-        f"{result['gains']}. Randomised rows: mean (worst) over N robots.",
-        "",
-        "| command (vx, vy, ωz) | randomised | N | time to fall s | survived | drift m "
-        "| drift vs command m | tracking err rad (1st s) | saturated joints (worst) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in result["rows"]:
-        fall = f"{r['time_to_fall_s']:.2f}"
-        if r["n"] > 1:
-            fall += f" ({r['time_to_fall_min_s']:.2f})"
-        lines.append(
-            f"| {_cmd(r['command'])} | {'yes' if r['randomized'] else 'no'} | {r['n']} | {fall} "
-            f"| {r['survived']:.2f} | {r['drift_m']:.2f} | {r['drift_error_m']:.2f} "
-            f"| {r['tracking_error_rad']:.3f} | {', '.join(r['saturated'][:3]) or '-'} |"
-        )
-    return lines
-
-
 def _print_table(title: str, header: list[str], rows: list[list[str]]) -> None:
     from rich.console import Console
     from rich.table import Table
@@ -203,10 +180,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0, help="CMG seed of --cmg-run")
     p.add_argument("--version", help="store version (default: latest)")
     p.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
-    p.add_argument("--seconds", type=float, help="per command (default: the episode length)")
-    p.add_argument("--draws", type=int, default=4, help="randomised robots per command")
-    p.add_argument("--set", action="append", default=[], help="sim override, e.g. "
-                   "sim.actuation.natural_frequency_hz=10")  # fmt: skip
+    p.add_argument("--seconds", type=positive_float,
+                   help="per command (default: the episode length)")  # fmt: skip
+    p.add_argument("--draws", type=positive_int, default=4, help="randomised robots per command")
+    p.add_argument("--set", action=set_action("runlab.sim.config:sim_schema"), default=[],
+                   help="sim override, e.g. sim.actuation.natural_frequency_hz=10")  # fmt: skip
     p.add_argument("--json", help="write the result as JSON here")
     args = p.parse_args(argv)
     try:
@@ -240,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
                 ["command", "DR", "N", "fall s (worst)", "survived", "drift m", "err rad"],
                 [
                     [
-                        _cmd(r["command"]),
+                        command_label(r["command"]),
                         "on" if r["randomized"] else "off",
                         str(r["n"]),
                         f"{r['time_to_fall_s']:.2f} ({r['time_to_fall_min_s']:.2f})",

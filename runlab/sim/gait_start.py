@@ -46,13 +46,14 @@ class GaitStartConfig:
         if unknown:
             raise KeyError(f"unknown episode.gait_start keys: {sorted(unknown)}")
         grid = cfg.pop("grid", GaitStartConfig.grid)
-        if not isinstance(grid, list | tuple):
+        if not isinstance(grid, list | tuple) or len(grid) != 3:
             raise ValueError(f"episode.gait_start grid must be a list of 3 steps, not {grid!r}")
         bad = {k: v for k, v in cfg.items() if type(v) not in (int, float)}
         if bad or not all(type(g) in (int, float) for g in grid):
             raise ValueError(f"episode.gait_start values must be numbers, not {bad or grid}")
         return GaitStartConfig(
-            grid=tuple(float(g) for g in grid), **{k: float(v) for k, v in cfg.items()}
+            grid=(float(grid[0]), float(grid[1]), float(grid[2])),
+            **{k: float(v) for k, v in cfg.items()},
         )
 
 

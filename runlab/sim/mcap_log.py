@@ -16,6 +16,7 @@ from typing import IO, Any
 
 import numpy as np
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from google.protobuf.message import Message
 from mcap.reader import make_reader
 from mcap.well_known import MessageEncoding
 from mcap.writer import MCAP0_MAGIC, CompressionType
@@ -192,7 +193,7 @@ def _read(stream: IO[bytes], path: Path) -> EpisodeLog:
     if summary is None:
         raise EpisodeFileError(path, "no summary section: the file was truncated or not finished")
     decoders: dict[int, Callable[[bytes], Any]] = {}
-    classes = {TOPIC_EPISODE: EpisodeInfo, TOPIC_TF: FrameTransforms}
+    classes: dict[str, type[Message]] = {TOPIC_EPISODE: EpisodeInfo, TOPIC_TF: FrameTransforms}
     classes |= {TOPIC_JOINTS: JointState, TOPIC_STEP: PolicyStep}
     for channel in summary.channels.values():
         if channel.topic not in SCHEMAS:

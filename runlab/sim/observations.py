@@ -43,22 +43,28 @@ class ObservationInputs:
     qd: torch.Tensor
     last_action: torch.Tensor
     v_b: torch.Tensor
-    q_ref: torch.Tensor
-    qd_ref: torch.Tensor
+    # the motion prior's reference, which only the critic reads (the ONNX player has none)
+    q_ref: torch.Tensor | None = None
+    qd_ref: torch.Tensor | None = None
 
 
-def actor_observation(x: ObservationInputs, q_default: torch.Tensor) -> torch.Tensor:
-    return torch.cat(
-        [
-            x.omega_b * ANG_VEL_SCALE,
-            x.gravity_b,
-            x.command,
-            x.q - q_default,
-            x.qd * JOINT_VEL_SCALE,
-            x.last_action,
-        ],
-        dim=-1,
-    )
+def actor_observation(
+    x: ObservationInputs, q_default: torch.Tensor, reference: bool = False
+) -> torch.Tensor:
+    """The actor's view; with ``reference`` also the prior's [q_ref, q̇_ref] (a variant switch)."""
+    parts = [
+        x.omega_b * ANG_VEL_SCALE,
+        x.gravity_b,
+        x.command,
+        x.q - q_default,
+        x.qd * JOINT_VEL_SCALE,
+        x.last_action,
+    ]
+    if reference:
+        if x.q_ref is None or x.qd_ref is None:
+            raise ValueError("an actor that sees the reference needs q_ref and qd_ref")
+        parts += [x.q_ref - q_default, x.qd_ref * JOINT_VEL_SCALE]
+    return torch.cat(parts, dim=-1)
 
 
 def critic_observation(
@@ -67,4 +73,6 @@ def critic_observation(
     """The critic's view; with ``asymmetric=False`` it sees exactly what the actor sees."""
     if not asymmetric:
         return actor
+    if x.q_ref is None or x.qd_ref is None:
+        raise ValueError("the critic observation needs the motion prior's q_ref and qd_ref")
     return torch.cat([actor, x.v_b, x.q_ref - q_default, x.qd_ref * JOINT_VEL_SCALE], dim=-1)

@@ -15,19 +15,33 @@ class Variant:
     use_cmg: bool = True  # the policy is driven by the CMG (reference + imitation reward)
     residual: bool = True  # q_target = q_ref + a (else q_default + a: direct tracking)
     asymmetric: bool = True  # critic sees base velocity and the CMG feature
+    # The actor sees the CMG feature [q_ref, q̇_ref] too. The paper's actor does not (it infers the
+    # prior from its own joints); this switch measures what seeing it is worth.
+    actor_reference: bool = False
     reward_weights: dict[str, float] = field(default_factory=dict)  # overrides by term name
     description: str = ""
 
     def __post_init__(self) -> None:
         if self.residual and not self.use_cmg:
             raise ConfigError(f"variant {self.name}: a residual needs the CMG (use_cmg = true)")
+        if self.actor_reference and not self.use_cmg:
+            raise ConfigError(
+                f"variant {self.name}: actor_reference needs the CMG (use_cmg = true)"
+            )
 
 
 def variant_from_config(name: str, variants: dict[str, Any]) -> Variant:
     if name not in variants:
         raise ConfigError(f"unknown policy variant {name!r}; known: {sorted(variants)}")
     row = dict(variants[name])
-    known = {"use_cmg", "residual", "asymmetric", "reward_weights", "description"}
+    known = {
+        "use_cmg",
+        "residual",
+        "asymmetric",
+        "actor_reference",
+        "reward_weights",
+        "description",
+    }
     extra = set(row) - known
     if extra:
         raise ConfigError(f"variant {name}: unknown keys {sorted(extra)}")

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf import timestamp_pb2 as _timestamp_pb2  # puts timestamp.proto in the pool
+from google.protobuf.message import Message
 
 PACKAGE = "runlab.sim"
 FILE_NAME = "runlab/sim/proto/runlab_sim.proto"
@@ -114,7 +115,7 @@ def file_descriptor_proto() -> descriptor_pb2.FileDescriptorProto:
     return fdp
 
 
-def _build() -> dict[str, type]:
+def _build() -> dict[str, type[Message]]:
     pool = descriptor_pool.Default()
     try:
         file = pool.FindFileByName(FILE_NAME)

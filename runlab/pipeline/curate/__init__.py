@@ -1,0 +1,1 @@
+"""Curation of the clip store: motion classes, rejection rules, mirroring, command labels."""

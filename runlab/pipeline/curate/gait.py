@@ -1,0 +1,122 @@
+"""Motion classes per frame, per segment and per clip: standing, walking, running or mixed.
+
+Decided from three things: the smoothed speed, the duty factor (share of the gait cycle a foot is
+on the ground: walking > 0.5, running < 0.5 because of flight phases) and the gait cycle itself
+(median stride period between touchdowns of the same foot), which sets the window the duty factor
+is averaged over.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+STAND, WALK, RUN = 0, 1, 2
+NAMES = ("stand", "walk", "run")
+
+
+@dataclass(frozen=True)
+class GaitSummary:
+    cycle_s: float | None  # median stride period (None: no gait cycle found)
+    cadence_spm: float | None  # steps per minute (two steps per stride)
+    duty: np.ndarray  # (T,) duty factor over a centred one-cycle window
+    labels: np.ndarray  # (T,) STAND / WALK / RUN after merging short segments
+    segments: list[dict[str, Any]]
+    motion_class: str
+    shares: dict[str, float]
+
+
+def touchdowns(contact: np.ndarray) -> np.ndarray:
+    """Frames where a foot's contact goes from 0 to 1."""
+    c = np.asarray(contact) > 0.5
+    return np.flatnonzero(~c[:-1] & c[1:]) + 1
+
+
+def gait_cycle(contact: np.ndarray, fps: float, lo_s: float, hi_s: float) -> float | None:
+    """Median stride period over both feet, counting only intervals in [lo_s, hi_s]."""
+    intervals = [np.diff(touchdowns(contact[:, side])) / fps for side in range(contact.shape[1])]
+    flat = np.concatenate(intervals) if intervals else np.zeros(0)
+    valid = flat[(flat >= lo_s) & (flat <= hi_s)]
+    return float(np.median(valid)) if valid.size else None
+
+
+def duty_factor(contact: np.ndarray, window: int) -> np.ndarray:
+    """Both feet's contact averaged over a centred window (zero phase)."""
+    both = np.asarray(contact, dtype=np.float64).mean(axis=1)
+    return uniform_filter1d(both, size=max(int(window), 1), mode="nearest")
+
+
+def frame_labels(speed: np.ndarray, duty: np.ndarray, cfg: dict[str, Any]) -> np.ndarray:
+    labels = np.full(speed.shape, WALK, dtype=np.int8)
+    labels[duty < cfg["run_max_duty"]] = RUN
+    labels[(speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])] = STAND
+    return labels
+
+
+def runs(labels: np.ndarray) -> list[list[int]]:
+    """[label, start, stop) runs of equal labels."""
+    if labels.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(labels)) + 1
+    starts = np.concatenate([[0], cuts])
+    stops = np.concatenate([cuts, [labels.size]])
+    return [[int(labels[s]), int(s), int(e)] for s, e in zip(starts, stops, strict=True)]
+
+
+def merge_short(labels: np.ndarray, min_frames: int) -> np.ndarray:
+    """Relabel runs shorter than ``min_frames`` as their longer neighbour, shortest first."""
+    segs = runs(labels)
+    while len(segs) > 1:
+        lengths = [e - s for _, s, e in segs]
+        i = int(np.argmin(lengths))
+        if lengths[i] >= min_frames:
+            break
+        left = segs[i - 1] if i > 0 else None
+        right = segs[i + 1] if i + 1 < len(segs) else None
+        into = (
+            left
+            if right is None or (left is not None and left[2] - left[1] >= right[2] - right[1])
+            else right
+        )
+        assert into is not None  # two runs or more: each has a neighbour
+        segs[i][0] = into[0]
+        merged: list[list[int]] = []
+        for seg in segs:
+            if merged and merged[-1][0] == seg[0]:
+                merged[-1][2] = seg[2]
+            else:
+                merged.append(seg)
+        segs = merged
+    out = np.empty_like(labels)
+    for label, s, e in segs:
+        out[s:e] = label
+    return out
+
+
+def classify(
+    speed: np.ndarray, contact: np.ndarray, fps: float, cfg: dict[str, Any]
+) -> GaitSummary:
+    """Classes of one clip from its smoothed speed (T,) and foot contact (T, 2)."""
+    cycle = gait_cycle(contact, fps, cfg["min_cycle_s"], cfg["max_cycle_s"])
+    window = round((cycle or cfg["default_cycle_s"]) * fps)
+    duty = duty_factor(contact, window)
+    labels = merge_short(frame_labels(speed, duty, cfg), round(cfg["min_segment_s"] * fps))
+    segments = [
+        {
+            "start": s,
+            "stop": e,
+            "motion_class": NAMES[label],
+            "speed_mean": float(speed[s:e].mean()),
+            "duty_factor": float(duty[s:e].mean()),
+        }
+        for label, s, e in runs(labels)
+    ]
+    n = max(labels.size, 1)
+    shares = {NAMES[k]: float((labels == k).sum() / n) for k in range(3)}
+    top = max(shares, key=lambda k: shares[k])
+    motion_class = top if shares[top] >= cfg["dominant_share"] else "mixed"
+    cadence = 120.0 / cycle if cycle else None
+    return GaitSummary(cycle, cadence, duty, labels, segments, motion_class, shares)

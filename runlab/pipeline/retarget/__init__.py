@@ -1,0 +1,1 @@
+"""Human motion to the G1: targets, mink IK, smoothing, kinematics, quality, batch runs."""

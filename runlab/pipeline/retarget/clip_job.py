@@ -1,0 +1,185 @@
+"""The per-clip unit of work shared by every backend: read, retarget (or import), measure.
+
+``process_clip`` takes and returns plain picklable data, so it runs unchanged in-process, in a
+spawn process pool or as a Ray task. It never touches the clip store.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from runlab.pipeline.errors import MotionFileError, SkippedFile
+
+_IK_CACHE: dict[str, Any] = {}
+
+
+@dataclass(frozen=True)
+class ClipJob:
+    path: Path
+    clip_id: str
+    sha256: str
+    kind: str  # "amass" | "bvh" | "robot"
+    config_raw: dict[str, Any]
+    body_models: Path | None
+    body_models_synthetic: bool
+
+
+@dataclass
+class ClipOutcome:
+    clip_id: str
+    row: dict[str, Any]
+    frames: dict[str, np.ndarray] | None = None
+    fps: float = 50.0
+    seconds: float = 0.0
+    error: str | None = None
+
+
+def clip_id_for(path: Path, root: Path) -> str:
+    rel = path.relative_to(root) if path.is_relative_to(root) else Path(path.name)
+    stem = rel.with_suffix("").as_posix()
+    for suffix in ("_poses", "_stageii"):
+        if stem.endswith(suffix):
+            stem = stem[: -len(suffix)]
+    return stem
+
+
+def _config(raw: dict[str, Any]):
+    from runlab.pipeline.retarget.config import config_from_raw
+
+    return config_from_raw(raw)
+
+
+def _human_skeleton(job: ClipJob, fps: float):
+    if job.kind == "amass":
+        from runlab.pipeline.sources.amass import read_amass
+        from runlab.pipeline.sources.body_model import BodyModel
+        from runlab.pipeline.sources.human_amass import skeleton_motion
+        from runlab.pipeline.sources.resample import resample
+
+        if job.body_models is None:
+            raise ValueError(f"{job.path}: an AMASS clip needs a body-model folder, none was given")
+        motion = resample(read_amass(job.path), fps)
+        model = BodyModel.load(job.body_models, motion.model_type, motion.gender,
+                               motion.betas.shape[0])  # fmt: skip
+        return skeleton_motion(motion, model)
+    from runlab.pipeline.sources.formats.bvh import read_bvh
+    from runlab.pipeline.sources.human_skeleton import resample_skeleton
+
+    return resample_skeleton(read_bvh(job.path), fps)
+
+
+def _robot_columns(result_motion, kin, contact) -> dict[str, np.ndarray]:
+    return {
+        "root_pos": result_motion.root_pos,
+        "root_quat": result_motion.root_quat,
+        "joint_pos": result_motion.joint_pos,
+        "joint_vel": kin.joint_vel,
+        "command": kin.command,
+        "contact": contact.astype(np.float32),
+        "sole_height": kin.sole_height,
+        "body_pos": kin.body_pos.reshape(kin.body_pos.shape[0], -1),
+    }
+
+
+def process_clip(job: ClipJob) -> ClipOutcome:
+    from runlab.robot import load_g1
+
+    start = time.perf_counter()
+    row: dict[str, Any] = {
+        "clip_id": job.clip_id,
+        "status": "failed",
+        "source_file": str(job.path),
+        "source_sha256": job.sha256,
+        "source_format": job.kind,
+        "mirror": False,
+        "accepted": True,
+        "reject_reasons": [],
+        "motion_class": "unclassified",
+    }
+    try:
+        from runlab.config import config_hash
+
+        row["retarget_config_hash"] = config_hash(job.config_raw)
+        g1 = load_g1()
+        config = _config(job.config_raw)
+        fps = float(config.raw["output_fps"])
+        if job.kind == "robot":
+            columns, meta, metrics = _import_robot(job, g1, fps)
+        else:
+            columns, meta, metrics = _retarget(job, config, g1, fps)
+        row.update(meta)
+        row.update(
+            status="ok",
+            metrics=metrics,
+            fps=fps,
+            n_frames=int(columns["joint_pos"].shape[0]),
+            duration=(columns["joint_pos"].shape[0] - 1) / fps,
+            joint_names=list(g1.joint_names),
+        )
+        return ClipOutcome(job.clip_id, row, columns, fps, time.perf_counter() - start)
+    except SkippedFile as exc:
+        row["error"] = f"skipped: {exc.reason}"
+        return ClipOutcome(job.clip_id, row, None, seconds=time.perf_counter() - start,
+                           error=row["error"])  # fmt: skip
+    except MotionFileError as exc:
+        row["error"] = str(exc)
+    except Exception as exc:  # one bad clip must not stop the batch: record it with its reason
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row["error"] = f"{job.path}: {type(exc).__name__}: {exc} (at {last.filename}:{last.lineno})"
+    return ClipOutcome(job.clip_id, row, None, seconds=time.perf_counter() - start,
+                       error=row["error"])  # fmt: skip
+
+
+def _retarget(job: ClipJob, config, g1, fps: float):
+    from runlab.pipeline.retarget.clip import retarget_human
+    from runlab.pipeline.retarget.ik import ClipIK
+
+    human = _human_skeleton(job, fps)
+    ik = _IK_CACHE.get(config.hash)
+    if ik is None:
+        ik = _IK_CACHE[config.hash] = ClipIK(config, g1)
+    result = retarget_human(human, config, g1, ik)
+    columns = _robot_columns(result.motion, result.kinematics, result.contacts)
+    meta = {
+        "subject": human.subject,
+        "gender": str(human.meta.get("gender", "")),
+        "source_format": human.source_format,
+        "scale_fit": result.scale.as_dict(),
+        "body_model": (
+            "synthetic" if job.body_models_synthetic else str(job.body_models)
+        ) if job.kind == "amass" else None,
+    }  # fmt: skip
+    return columns, meta, result.metrics
+
+
+def _import_robot(job: ClipJob, g1, fps: float):
+    from runlab.pipeline.retarget.contacts import foot_contacts
+    from runlab.pipeline.retarget.kinematics import compute_kinematics
+    from runlab.pipeline.retarget.quality import quality_metrics
+    from runlab.pipeline.sources.formats import read_robot_motion
+    from runlab.pipeline.sources.formats.resample_robot import resample_robot_motion
+
+    motion = resample_robot_motion(read_robot_motion(job.path), fps).reordered(g1.joint_names)
+    cfg = job.config_raw["contacts"]
+    # No human source: contacts come from the robot's own soles (same rule as for humans).
+    kin = compute_kinematics(motion.qpos, fps, g1)
+    contact = np.column_stack([
+        foot_contacts(
+            kin.foot_pos[:, s : s + 1], fps, cfg["height_on"], cfg["height_off"],
+            cfg["speed_on"], cfg["speed_off"], cfg["min_frames"], cfg["ground_percentile"],
+        )[0]
+        for s in range(2)
+    ])  # fmt: skip
+    metrics = quality_metrics(motion.qpos, kin, g1, contact)
+    columns = _robot_columns(motion, kin, contact)
+    return (
+        columns,
+        {"source_format": motion.source_format, "subject": job.path.parent.name},
+        metrics,
+    )

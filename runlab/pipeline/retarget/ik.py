@@ -1,0 +1,231 @@
+"""Whole-clip inverse kinematics of the G1 with mink.
+
+Frame tasks on the mapped bodies, a posture task toward the default pose, a centre-of-mass task
+that keeps the CoM over the support polygon of the feet in contact, configuration and velocity
+limits, collision avoidance between the legs and between the arms and the torso; each frame
+starts from the previous solution and iterates until the step is below a tolerance.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from runlab.config import ConfigError
+from runlab.pipeline.retarget.config import RetargetConfig
+from runlab.pipeline.retarget.ik_limits import FloorLimit, StepCollisionAvoidanceLimit
+from runlab.pipeline.retarget.support import convex_hull, nearest_inside, shrink
+from runlab.pipeline.retarget.targets import IKTargets
+from runlab.robot import G1, match_joints, resolve_model_path
+
+
+class IKDivergedError(RuntimeError):
+    """The solver could not follow the targets (a clip-level failure, recorded with the clip)."""
+
+
+@dataclass(frozen=True)
+class IKResult:
+    qpos: np.ndarray  # (T, 36) MuJoCo layout
+    iterations: np.ndarray  # (T,) solver iterations per frame
+    converged: np.ndarray  # (T,) bool
+    solve_seconds: float
+    iteration_seconds: float  # mean wall time of one solver iteration
+
+
+def _geom_names(model: mujoco.MjModel, names: list[str]) -> list[str]:
+    for name in names:
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name) < 0:
+            raise ValueError(f"collision pair names unknown geom {name!r} of the IK model")
+    return names
+
+
+class ClipIK:
+    """One IK problem per worker: tasks and limits are built once and re-targeted per frame."""
+
+    def __init__(self, config: RetargetConfig, g1: G1):
+        self.config = config
+        self.g1 = g1
+        cfg = config.section("ik")
+        self.model = mujoco.MjModel.from_xml_path(str(resolve_model_path(cfg["model_entry"])))
+        self.configuration = mink.Configuration(self.model)
+        # Bodies with no cost still take part in the scale fit and the metrics, but cost no IK time.
+        self.active = [
+            i for i, b in enumerate(config.bodies) if b.position_cost or b.orientation_cost
+        ]
+        self.tasks = [
+            mink.FrameTask(b.robot, "body", b.position_cost, b.orientation_cost, lm_damping=1.0)
+            for b in (config.bodies[i] for i in self.active)
+        ]
+        self.base_costs = np.array([config.bodies[i].position_cost for i in self.active])
+        self.posture = mink.PostureTask(self.model, cost=posture_costs(cfg, g1, self.model.nv))
+        self.posture.set_target(g1.default_qpos(cfg["posture_pose"]))
+        coll = cfg["collision"]
+        pairs = [(_geom_names(self.model, a), _geom_names(self.model, b)) for a, b in coll["pairs"]]
+        vel = {n: v * cfg["velocity_limit_scale"] for n, v in zip(g1.joint_names, g1.velocity_limit,
+                                                                 strict=True)}  # fmt: skip
+        self.limits = [
+            mink.ConfigurationLimit(self.model),
+            mink.VelocityLimit(self.model, vel),
+            StepCollisionAvoidanceLimit(
+                self.model,
+                pairs,
+                gain=coll["gain"],
+                minimum_distance_from_collisions=coll["minimum_distance"],
+                collision_detection_distance=coll["detection_distance"],
+            ),
+            FloorLimit(
+                self.model,
+                {
+                    g1.key_bodies[f"{side}_ankle"]: g1.sole_points[side]
+                    for side in ("left", "right")
+                },
+            ),
+        ]
+        self.feet = {
+            b.foot: i for i, b in enumerate(config.bodies[j] for j in self.active) if b.foot
+        }
+        com = cfg.get("com", {"cost": 0.0})
+        self.com_cost = float(com.get("cost", 0.0))
+        self.com_shrink = float(com.get("support_shrink", 0.5))
+        if self.com_cost < 0 or not 0.0 <= self.com_shrink <= 1.0:
+            raise ConfigError(
+                f"[ik.com] cost must be >= 0 and support_shrink in [0, 1], got {com!r}"
+            )
+        self.com = mink.ComTask(cost=[self.com_cost, self.com_cost, 0.0])
+        self.sole = {
+            side: (
+                mujoco.mj_name2id(
+                    self.model, mujoco.mjtObj.mjOBJ_BODY, g1.key_bodies[f"{side}_ankle"]
+                ),
+                np.asarray(g1.sole_points[side], dtype=np.float64),
+            )
+            for side in ("left", "right")
+        }
+
+    def support_points(self, contact: np.ndarray) -> np.ndarray:
+        """World xy of the sole points of the feet in ``contact`` (left, right) now, (K, 2)."""
+        data = self.configuration.data
+        pts = [
+            data.xpos[bid] + points @ data.xmat[bid].reshape(3, 3).T
+            for (bid, points), down in zip(self.sole.values(), contact, strict=True)
+            if down
+        ]
+        return np.concatenate(pts)[:, :2] if pts else np.zeros((0, 2))
+
+    def _com_target(self, contact: np.ndarray) -> bool:
+        """Aim the CoM task at the nearest point of the shrunk support polygon of both feet;
+        False outside double support or when the task is off. Only double support: in single
+        support and flight a walking or running CoM is ahead of or behind the stance foot by
+        design (up to 27 cm at touchdown in the running fixtures), which a static criterion
+        would flatten out of the gait."""
+        if self.com_cost == 0.0 or not contact.all():
+            return False
+        hull = shrink(convex_hull(self.support_points(contact)), self.com_shrink)
+        com = self.configuration.data.subtree_com[1].copy()
+        com[:2] = nearest_inside(com[:2], hull)
+        self.com.set_target(com)
+        return True
+
+    def _too_close(self) -> bool:
+        bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
+        return bool(bound is not None and np.any(bound <= 0.0))
+
+    def _initial_qpos(self, targets: IKTargets) -> np.ndarray:
+        q = self.g1.default_qpos(self.config.section("ik")["posture_pose"])
+        q[:3] = targets.position[0, 0]
+        yaw = np.arctan2(targets.rotation[0, 0, 1, 0], targets.rotation[0, 0, 0, 0])
+        q[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        return q
+
+    def solve(self, targets: IKTargets, fps: float) -> IKResult:
+        cfg = self.config.section("ik")
+        n, k = targets.position.shape[:2]
+        quats = Rotation.from_matrix(targets.rotation.reshape(-1, 3, 3)).as_quat(scalar_first=True)
+        poses = np.concatenate([quats.reshape(n, k, 4), targets.position], axis=-1)
+        dt = 1.0 / fps
+        tasks = [*self.tasks, self.posture]
+        self.configuration.update(self._initial_qpos(targets))
+        qpos = np.empty((n, self.model.nq))
+        velocity = np.zeros(self.model.nv)
+        iterations = np.zeros(n, dtype=np.int32)
+        converged = np.zeros(n, dtype=bool)
+        iter_time = 0.0
+        start = time.perf_counter()
+        for t in range(n):
+            for task, i in zip(self.tasks, self.active, strict=True):
+                task.set_target(mink.SE3(wxyz_xyz=poses[t, i]))
+            for s, side in enumerate(("left", "right")):
+                boost = 2.0 if targets.contacts[t, s] else 1.0
+                self.tasks[self.feet[side]].set_position_cost(
+                    self.base_costs[self.feet[side]] * boost
+                )
+            if t > 0 and cfg.get("extrapolate_warm_start", True):
+                # Warm start: the previous solution moved on by the previous frame's velocity.
+                q_guess = self.configuration.integrate(velocity, dt)
+                q_guess[7:] = np.clip(q_guess[7:], self.g1.lower, self.g1.upper)
+                self.configuration.update(q_guess)
+                if self._too_close():  # never start a frame inside the collision margin
+                    self.configuration.update(qpos[t - 1])
+            budget = cfg["max_iterations"] * (5 if t == 0 else 1)
+            for it in range(budget):
+                tic = time.perf_counter()
+                frame_tasks = [*tasks, self.com] if self._com_target(targets.contacts[t]) else tasks
+                try:
+                    v = mink.solve_ik(self.configuration, frame_tasks, dt, cfg["solver"],
+                                      damping=cfg["damping"], limits=self.limits)  # fmt: skip
+                except mink.NoSolutionFound as exc:
+                    raise IKDivergedError(f"frame {t}: QP infeasible ({exc})") from exc
+                self.configuration.integrate_inplace(v, dt)
+                iter_time += time.perf_counter() - tic
+                iterations[t] = it + 1
+                if np.abs(v[6:]).max() * dt < cfg["step_tolerance"]:
+                    converged[t] = True
+                    break
+            qpos[t] = self.configuration.q
+            if t > 0:
+                velocity = _tangent_velocity(self.model, qpos[t - 1], qpos[t], dt)
+        solve = time.perf_counter() - start
+        if not np.all(np.isfinite(qpos)):
+            raise IKDivergedError("non-finite joint angles")
+        return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1))
+
+
+def check_ik_config(config: RetargetConfig, g1: G1 | None = None) -> None:
+    """Build the IK once: a bad [ik] setting (a posture pattern, a collision geom, a solver
+    option) then fails before the batch with one ConfigError, not once in every clip's worker."""
+    from runlab.robot import load_g1
+
+    ClipIK(config, g1 or load_g1())
+
+
+def posture_costs(ik: dict, g1: G1, nv: int) -> np.ndarray:
+    """Per-DOF posture cost: ``posture_cost`` everywhere, ``posture_joint_costs`` where a joint
+    pattern names a joint. Joints the targets barely determine (the wrists, under a light hand
+    orientation task) otherwise drift in the null space and jump when a collision limit engages."""
+    cost = np.full(nv, float(ik["posture_cost"]))
+    base = nv - len(g1.joint_names)  # the floating base's tangent DOFs come first
+    per_joint = ik.get("posture_joint_costs", {})
+    if not isinstance(per_joint, dict):
+        raise ConfigError(f"[ik] posture_joint_costs must be a table of joint pattern -> cost, "
+                          f"got {per_joint!r}")  # fmt: skip
+    for pattern, value in per_joint.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+            raise ConfigError(f"[ik.posture_joint_costs] {pattern!r}: cost must be a number >= 0, "
+                              f"got {value!r}")  # fmt: skip
+        try:
+            joints = match_joints(g1.joint_names, [pattern])
+        except ConfigError as exc:
+            raise ConfigError(f"[ik.posture_joint_costs] {exc}") from None
+        cost[base + joints] = float(value)
+    return cost
+
+
+def _tangent_velocity(model: mujoco.MjModel, q0: np.ndarray, q1: np.ndarray, dt: float):
+    v = np.empty(model.nv)
+    mujoco.mj_differentiatePos(model, v, dt, q0, q1)
+    return v

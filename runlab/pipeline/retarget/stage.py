@@ -1,0 +1,97 @@
+"""The ``retarget`` stage: a folder of clips (default: the fixtures) into the clip store."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from rich.console import Group
+from rich.table import Table
+
+from runlab.config import load_toml
+from runlab.paths import fixtures_dir, store_dir
+from runlab.stages import StageContext, StageFailed
+
+
+def check_targets(aggregate: dict[str, Any]) -> list[dict[str, Any]]:
+    checks = []
+    for target in load_toml("retarget/targets.toml")["target"]:
+        entry = aggregate.get(target["metric"])
+        if entry is None:
+            value = None
+        elif target["stat"] == "value":
+            value = entry
+        else:
+            value = entry[target["stat"]]
+        limit = target.get("max", target.get("min"))
+        ok = value is not None and (
+            value <= target["max"] if "max" in target else value >= target["min"]
+        )
+        checks.append({**target, "value": value, "limit": limit, "ok": bool(ok)})
+    return checks
+
+
+def run(ctx: StageContext) -> dict[str, Any]:
+    from runlab.pipeline.retarget.batch import BatchFailed, run_retarget
+    from runlab.pipeline.retarget.config import load_retarget_config
+    from runlab.pipeline.sources.body_model import resolve_body_model_folder
+
+    opts = ctx.options
+    config = load_retarget_config(overrides=opts.get("set"))  # checked before any work
+    source = Path(opts.get("source") or fixtures_dir(ctx.data_root))
+    user_models = Path(opts["body_models"]) if opts.get("body_models") else None
+    folder, synthetic = resolve_body_model_folder(user_models, ctx.data_root)
+    try:
+        summary = run_retarget(
+            source,
+            Path(opts.get("store") or store_dir(ctx.data_root)),
+            config,
+            folder,
+            synthetic,
+            workers=int(opts.get("workers") or 1),
+            backend=opts.get("backend") or "process",
+            ray_address=opts.get("ray_address"),
+        )
+    except BatchFailed as exc:
+        raise StageFailed(str(exc)) from None
+    if synthetic:
+        summary["notes"] = [
+            "no --body-models folder given: AMASS clips were posed with runlab's synthetic "
+            f"SMPL-H/SMPL-X body model ({folder}), not the licensed one"
+        ]
+    summary["config_hash"] = config.hash
+    summary["targets"] = check_targets(summary["aggregate"])
+    return summary
+
+
+def render(summary: dict[str, Any]):
+    counts = summary["counts"]
+    head = Table(title=f"retarget → store version {summary['store_version']}", show_header=False)
+    for key in ("files", "retargeted", "up_to_date", "failed", "kept_good", "skipped_files"):
+        head.add_row(key, str(counts.get(key, 0)))
+    head.add_row("body models", summary["body_models"])
+    head.add_row("store", summary["store"])
+    checks = Table(title="quality targets (fixtures)")
+    for col in ("metric", "stat", "value", "limit", "ok"):
+        checks.add_column(col)
+    for c in summary.get("targets", []):
+        value = "-" if c["value"] is None else f"{c['value']:.3g}"
+        checks.add_row(c["metric"], c["stat"], value, f"{c['limit']:g}",
+                       "[green]yes" if c["ok"] else "[red]no")  # fmt: skip
+    subjects = Table(title="scale fit per subject (human -> G1 bone scale, residual)")
+    for col in ("subject", "clips", "root", "thigh", "shank", "torso", "upper arm", "rms mm"):
+        subjects.add_column(col)
+    for name, fit in sorted(summary.get("subjects", {}).items()):
+        sc = fit["scales"]
+        subjects.add_row(name, str(fit["clips"]), *(f"{sc.get(k, float('nan')):.3f}" for k in
+                         ("root", "thigh", "shank", "torso", "upper_arm")),
+                         f"{fit['rms_residual_mm']:.1f}")  # fmt: skip
+    parts: list[Any] = [head, checks, subjects]
+    for f in summary.get("failed", [])[:10]:
+        parts.append(f"[red]failed[/red] {f['clip_id']}: {f['error']}")
+    for f in summary.get("kept_good", [])[:10]:
+        parts.append(f"[yellow]kept[/yellow] {f['clip_id']}: the stored good clip stays; this run "
+                     f"failed: {f['error']}")  # fmt: skip
+    for note in summary.get("notes", []):
+        parts.append(f"[yellow]note:[/yellow] {note}")
+    return Group(*parts)
