@@ -18,6 +18,7 @@ from doit.exceptions import BaseFail, TaskFailed
 from doit.reporter import ConsoleReporter
 from doit.tools import config_changed
 
+from runlab.cli_types import OneLineParser
 from runlab.config import ConfigError
 from runlab.console import output_console
 from runlab.datasets.errors import StoreError
@@ -29,7 +30,7 @@ console = output_console()
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="workflow.py", description=__doc__)
+    parser = OneLineParser(prog="workflow.py", description=__doc__)
     parser.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
     sub = parser.add_subparsers(dest="stage")
     for stage in STAGES:

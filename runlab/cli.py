@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from runlab.cli_types import positive_float, positive_int
+from runlab.cli_types import OneLineParser, positive_float, positive_int
 from runlab.console import output_console
 from runlab.paths import data_root, store_dir
 
@@ -27,7 +27,7 @@ def _add_locations(parser: argparse.ArgumentParser, default: Any) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    common = argparse.ArgumentParser(add_help=False)
+    common = OneLineParser(add_help=False)
     common.add_argument(
         "--json",
         action="store_true",
@@ -38,7 +38,7 @@ def _parser() -> argparse.ArgumentParser:
     # `runlab store versions --data X`), as workflow.py takes --data before or after the stage:
     # given after, they override; not given, they leave the top-level value alone.
     _add_locations(common, argparse.SUPPRESS)
-    parser = argparse.ArgumentParser(prog="runlab", description=__doc__)
+    parser = OneLineParser(prog="runlab", description=__doc__)
     parser.add_argument(
         "--json",
         action="store_true",

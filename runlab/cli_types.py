@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import importlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NoReturn
 
 
 def positive_int(text: str) -> int:
@@ -89,3 +89,11 @@ def set_action(schema: str) -> type[argparse.Action]:
             setattr(namespace, self.dest, [*(getattr(namespace, self.dest) or []), values])
 
     return SetAction
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (``prog: message``, exit 2), with
+    the usage left to ``--help``: the same form as every other refused call."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} (see --help)\n")

@@ -51,6 +51,19 @@ def _run_inputs(stage: str, option: str) -> Callable[[StageContext], list[Path]]
     return inputs
 
 
+def _store_or_summary(stage: str) -> Callable[[StageContext], list[Path]]:
+    """A given ``--store``: its version logs (a new version reruns the stage); else the summary
+    of ``stage``, which changes whenever that stage changed the default store."""
+
+    def inputs(ctx: StageContext) -> list[Path]:
+        given = ctx.options.get("store")
+        if not given:
+            return [ctx.summary_path(stage)]
+        return sorted(p for p in Path(given).glob("*/_delta_log/*.json") if p.is_file())
+
+    return inputs
+
+
 def _unless_given(stage: str, option: str) -> Callable[[StageContext], tuple[str, ...]]:
     """A given run is read as it is; only the default one needs ``stage`` to be up to date."""
     return lambda ctx: () if ctx.options.get(option) else (stage,)
@@ -141,6 +154,7 @@ STAGES: tuple[Stage, ...] = (
         help="classify, filter and mirror the retargeted clips; smooth command labels; histograms",
         run=_lazy("runlab.pipeline.curate.stage:run"),
         requires=("retarget",),
+        needs=_unless_given("retarget", "store"),  # a given store is read as it is
         configs=(
             "curate.toml",
             "store.toml",
@@ -160,7 +174,7 @@ STAGES: tuple[Stage, ...] = (
             ),
         ),
         # The retarget summary changes whenever retargeting changed the store.
-        inputs=lambda ctx: [ctx.summary_path("retarget")],
+        inputs=_store_or_summary("retarget"),
         render=_lazy("runlab.pipeline.curate.stage:render"),
     ),
     Stage(
@@ -169,6 +183,7 @@ STAGES: tuple[Stage, ...] = (
         help="train the conditional motion generator and its CVAE baseline (all seeds)",
         run=_lazy("runlab.models.train_cmg_stage:run"),
         requires=("curate",),
+        needs=_unless_given("curate", "store"),  # a given store is read as it is
         configs=("cmg.toml", "store.toml"),
         config_option="config",
         config_kind="cmg.toml",
@@ -195,7 +210,7 @@ STAGES: tuple[Stage, ...] = (
             ),
         ),
         # Trains on the curated version (accepted clips and their mirrors).
-        inputs=lambda ctx: [ctx.summary_path("curate")],
+        inputs=_store_or_summary("curate"),
         render=_lazy("runlab.models.train_cmg_stage:render"),
     ),
     Stage(
@@ -295,6 +310,7 @@ STAGES: tuple[Stage, ...] = (
         help="Rerun recordings (.rrd, headless) of the store version, its clips and CMG sweeps",
         run=_lazy("runlab.review.review_stage:run"),
         requires=("curate",),
+        needs=_unless_given("curate", "store"),  # a given store is read as it is
         configs=("review.toml", "robot/g1.toml", "retarget/g1.toml"),
         options=(
             JSON,
@@ -326,7 +342,7 @@ STAGES: tuple[Stage, ...] = (
             Option("--serve", "serve the web viewer on the recordings", None, False, "store_true"),
         ),
         # The curate summary changes whenever the store does; a new CMG run changes its own.
-        inputs=lambda ctx: [ctx.summary_path("curate")],
+        inputs=_store_or_summary("curate"),
         optional_inputs=lambda ctx: [
             ctx.summary_path("train-cmg"),
             ctx.summary_path("eval-policy"),

@@ -197,6 +197,32 @@ def test_curate_classifies_rejects_with_reasons_and_mirrors(store):
     assert set(meta["input_sha256"]) == set(gait_specs_ids()) | {"broken"}
 
 
+def test_one_set_changes_one_limit_and_a_mostly_rejected_source_says_so(store):
+    from rich.console import Console
+
+    from runlab.pipeline.curate.stage import render
+
+    strict = load_curate_config(
+        {"reject.feasibility.enabled": False, "reject.max.q_foot_skate_cm_s": 0.0}
+    )
+    rules = {r.column: r.max for r in strict.metric_rules}
+    assert rules["q_foot_skate_cm_s"] == 0.0
+    assert {k: v for k, v in rules.items() if k != "q_foot_skate_cm_s"} == {
+        r.column: r.max for r in CFG.metric_rules if r.column != "q_foot_skate_cm_s"
+    }
+    out = run_curate(store.root, strict)
+    skate = next(row for row in out["limits"] if row["column"] == "q_foot_skate_cm_s")
+    assert skate["max"] == 0.0 and skate["failing"] == skate["n"] > 0
+    assert skate["min_value"] <= skate["median"] <= skate["p90"] <= skate["max_value"] == 25.0
+    assert out["sources"] and sum(out["sources"].values()) == len(_rows(store))
+    console = Console(width=200, record=True)
+    console.print(render(out))
+    text = console.export_text()
+    assert "curated clips rejected" in text and "q_foot_skate_cm_s" in text
+    with pytest.raises(ConfigError, match="nearest: q_foot_skate_cm_s"):
+        load_curate_config({"reject.max.q_foot_skate_cm": 1.0})
+
+
 def test_the_physics_check_rejects_a_standing_start_that_falls(store):
     """The synthetic "stand" clip holds a pose the PD controller cannot: rejected, with the time;
     clips that open mid-stride are not judged."""
@@ -276,10 +302,8 @@ def test_the_curate_stage_writes_a_summary_and_histogram_png(tmp_path):
 
 @pytest.mark.slow
 def test_retarget_then_curate_on_the_small_fixtures(tmp_path):
-    fixtures = pytest.importorskip("runlab.pipeline.fixtures.clips")
-    if not hasattr(fixtures, "generate_fixtures"):
-        pytest.skip("runlab.pipeline.fixtures.clips.generate_fixtures does not exist yet")
     from runlab.datasets.queries import content_hash
+    from runlab.pipeline.fixtures import clips as fixtures
     from runlab.pipeline.retarget.batch import run_retarget
     from runlab.pipeline.retarget.config import load_retarget_config
     from runlab.pipeline.sources.body_model import resolve_body_model_folder

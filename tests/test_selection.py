@@ -176,8 +176,8 @@ def test_off_grid_stability_judges_random_commands_from_standing(tmp_path):
     from runlab.models.eval_cmg import Reference, off_grid_stability
     from runlab.models.stability import grid, speed_reference
 
-    extra = ("eval.stability_s=10", "eval.drift_early_s=[1.0, 4.0]", "eval.drift_late_s=[6.0, 10.0]",
-             "eval.off_grid_commands=24")  # fmt: skip
+    extra = ("eval.stability_s=10", "eval.drift_early_s=[1.0, 4.0]",
+             "eval.drift_late_s=[6.0, 10.0]", "eval.off_grid_commands=24")  # fmt: skip
     trainer = _trainer(tmp_path, extra)
     cfg, g1 = trainer.cfg, load_g1()
     split = split_clips(synthetic_clips(12, duration=4.0, joint_names=g1.joint_names), seed=0)

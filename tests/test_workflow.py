@@ -347,3 +347,18 @@ def test_a_bad_value_found_only_when_the_config_is_built_is_refused_before_upstr
     assert out.stderr.strip().startswith("eval-cmg: configuration error: [eval] drift_late_s")
     assert len(out.stderr.strip().splitlines()) == 1
     assert not any(data.iterdir())
+
+
+def test_a_given_store_is_curated_as_it_is_without_the_default_chain(tmp_path, one_second_source):
+    src, data = one_second_source
+    store = tmp_path / "their_store"
+    made = _workflow("retarget", "--source", str(src), "--store", str(store), data=data)
+    assert made.returncode == 0, made.stderr
+    other = tmp_path / "other_root"
+    other.mkdir()
+    args = ("curate", "--store", str(store), "--set", "reject.feasibility.enabled=false")
+    first = _workflow(*args, data=other)
+    assert first.returncode == 0, first.stdout + first.stderr
+    assert ".  fixtures" not in first.stdout and ".  retarget" not in first.stdout
+    assert not (other / "fixtures").exists() and not (other / "store").exists()
+    assert "up to date" in _workflow(*args, data=other).stdout

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from runlab.cli_types import positive_float, positive_int, set_action
+from runlab.cli_types import OneLineParser, positive_float, positive_int, set_action
 from runlab.config import ConfigError
 from runlab.datasets.errors import StoreError
 from runlab.models.checkpoint import CheckpointError
@@ -169,7 +169,7 @@ def _load_generator(args: argparse.Namespace):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
+    p = OneLineParser(
         prog="python -m runlab.sim.feasibility_report",
         description="Zero-residual feasibility of a CMG (per command) or of a store (per clip).",
     )

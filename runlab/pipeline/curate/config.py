@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 from typing import Any
 
 from runlab.config import ConfigError, config_hash, load_toml
-from runlab.config_schema import Schema, file_label, merge
+from runlab.config_schema import Open, Schema, file_label, merge
 from runlab.datasets.schema import CLIPS_SCHEMA
 from runlab.overrides import Overrides, apply_overrides
 
@@ -53,15 +54,17 @@ class CurateConfig:
 
     @property
     def metric_rules(self) -> list[MetricRule]:
+        highs, lows = self.reject.get("max", {}), self.reject.get("min", {})
         return [
-            MetricRule(r["column"], r.get("max"), r.get("min"))
-            for r in self.reject.get("metric", [])
+            MetricRule(column, highs.get(column), lows.get(column))
+            for column in sorted({*highs, *lows})
         ]
 
 
 def curate_schema() -> Schema:
-    """The file's keys; a ``[[reject.metric]]`` rule may give ``min`` as well as ``max``."""
-    optional = {"reject": {"metric": [{"column": "", "max": 0.0, "min": 0.0}]}}
+    """The file's keys; ``[reject.max]`` and ``[reject.min]`` take any clips column (checked in
+    :func:`validate`) with a number."""
+    optional = {"reject": {"max": Open(0.0), "min": Open(0.0)}}
     return Schema(
         merge(load_toml(CURATE_CONFIG), optional),
         file_label(CURATE_CONFIG),
@@ -79,13 +82,13 @@ def validate(raw: dict[str, Any]) -> None:
     if raw["reject"].get("missing_metric") not in ("pass", "reject"):
         raise ConfigError("[reject] missing_metric must be 'pass' or 'reject'")
     columns = set(CLIPS_SCHEMA.names)
-    for rule in raw["reject"].get("metric", []):
-        if rule.get("column") not in columns:
-            raise ConfigError(
-                f"[[reject.metric]] column {rule.get('column')!r} is not a clips column"
-            )
-        if rule.get("max") is None and rule.get("min") is None:
-            raise ConfigError(f"[[reject.metric]] {rule['column']}: give max and/or min")
+    for bound in ("max", "min"):
+        for column in raw["reject"].get(bound, {}):
+            if column not in columns:
+                near = ", ".join(difflib.get_close_matches(column, sorted(columns), 3)) or "-"
+                raise ConfigError(
+                    f"[reject.{bound}] {column!r} is not a clips column; nearest: {near}"
+                )
     feas = raw["reject"].get("feasibility", {})
     if feas and not 0 <= float(feas.get("min_s", 0)) <= float(feas.get("max_s", 0)):
         raise ConfigError("[reject.feasibility] needs 0 <= min_s <= max_s")

@@ -303,4 +303,37 @@ def summarise(
             for s, h in speed.items()
         },
         "speed_edges": next(iter(speed.values())).edges.tolist() if speed else [],
+        "limits": limit_report([c.row for c in results], config),
+        "sources": dict(
+            Counter(r["clip_id"].split("/", 1)[0] for r in store.clips(version).to_pylist())
+        ),
     }
+
+
+def source_counts(store: ClipStore, version: int) -> dict[str, int]:
+    """Clips of the version per source dataset (the first part of the clip id): where they came
+    from, so a user's store that holds other clips than theirs shows it."""
+    ids = store.clips(version).column("clip_id").to_pylist()
+    return dict(Counter(str(i).split("/", 1)[0] for i in ids))
+
+
+def limit_report(rows: list[dict[str, Any]], config: CurateConfig) -> list[dict[str, Any]]:
+    """Each metric limit against the distribution of its metric over the curated clips: how many
+    break it, and the quantiles, so a user sees whether a limit or the data is off."""
+    out = []
+    for rule in config.metric_rules:
+        values = np.array(
+            [float(r[rule.column]) for r in rows if r.get(rule.column) is not None], dtype=float
+        )
+        values = values[np.isfinite(values)]
+        high = values > rule.max if rule.max is not None else np.zeros(len(values), bool)
+        low = values < rule.min if rule.min is not None else np.zeros(len(values), bool)
+        names = ("min_value", "median", "p90", "max_value")
+        quantiles = np.quantile(values, [0.0, 0.5, 0.9, 1.0]) if len(values) else None
+        out.append({
+            "column": rule.column, "max": rule.max, "min": rule.min, "n": len(values),
+            "failing": int((high | low).sum()),
+            **{k: None if quantiles is None else float(q)
+               for k, q in zip(names, quantiles if quantiles is not None else names, strict=True)},
+        })  # fmt: skip
+    return out

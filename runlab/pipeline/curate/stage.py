@@ -45,6 +45,8 @@ def render(summary: dict[str, Any]):
         head.add_row(key, str(c.get(key, 0)))
     head.add_row("classes", ", ".join(f"{k} {v}" for k, v in sorted(c.get("classes", {}).items())))
     head.add_row("histograms", summary.get("histogram_png", "-"))
+    sources = summary.get("sources") or {}
+    head.add_row("clips from", ", ".join(f"{k} {v}" for k, v in sorted(sources.items())) or "-")
     speed = Table(title="speed histogram (frames)")
     for col in ("subset", "frames", "rarest/commonest bin"):
         speed.add_column(col)
@@ -55,6 +57,25 @@ def render(summary: dict[str, Any]):
         h = hists[subset]
         speed.add_row(subset, str(h["total"]), f"{h['rarest_to_commonest']:.3f}")
     parts: list[Any] = [head, speed]
+    curated, rejected = c.get("curated", 0), c.get("rejected", 0)
+    limits = [row for row in summary.get("limits", []) if row["failing"]]
+    if curated and rejected / curated > 0.5:
+        parts.append(
+            f"[bold red]{rejected} of {curated} curated clips rejected "
+            f"({100 * rejected / curated:.0f} %): check the limits below against your data; "
+            "change one with --set reject.max.<column>=<value>[/bold red]"
+        )
+    if limits:
+        table = Table(title="limits that rejected clips (metric over the curated clips)")
+        for col in ("metric", "limit", "failing", "min", "median", "p90", "max"):
+            table.add_column(col)
+        for row in limits:
+            bound = f"≤ {row['max']:g}" if row["max"] is not None else f"≥ {row['min']:g}"
+            table.add_row(
+                row["column"], bound, f"{row['failing']} / {row['n']}",
+                *(f"{row[k]:.3g}" for k in ("min_value", "median", "p90", "max_value")),
+            )  # fmt: skip
+        parts.append(table)
     for r in summary.get("rejected", [])[:15]:
         parts.append(f"[yellow]rejected[/yellow] {r['clip_id']}: {'; '.join(r['reasons'])}")
     return Group(*parts)
