@@ -285,6 +285,28 @@ def test_a_late_long_rollout_start_leaves_the_earlier_epochs_as_they_were(tmp_pa
         load_cmg_config("cmg.toml", ["train.long_rollout.start_epoch=0"])
 
 
+def test_settling_anchors_start_off_standing_and_return_to_it_under_the_zero_command():
+    from runlab.models.config import config_from_raw
+    from runlab.models.train_cmg import with_settling_anchors
+
+    data = synthetic_clips(n_clips=2, duration=2.0)
+    standing = data.clips[0].motion[0]
+    out = with_settling_anchors(data, standing, 3, 2.0, 0.05, 0.3, seed=0)
+    assert len(out) == len(data) + 3
+    for clip in out.clips[-3:]:
+        start = np.abs(clip.joint_pos[0] - standing[:29])
+        end = np.abs(clip.joint_pos[-1] - standing[:29])
+        assert start.max() > 0.02 and end.max() < start.max() * 0.01
+        assert not clip.command.any()
+        q, qd = clip.joint_pos, clip.joint_vel  # velocities agree with the positions
+        central = (q[2:] - q[:-2]) * data.fps / 2
+        np.testing.assert_allclose(central, qd[1:-1], atol=0.005 * np.abs(qd).max())
+    again = with_settling_anchors(data, standing, 3, 2.0, 0.05, 0.3, seed=0)
+    np.testing.assert_array_equal(again.clips[-1].joint_pos, out.clips[-1].joint_pos)
+    with pytest.raises(ConfigError, match="standing_settle"):
+        config_from_raw({"train": {"standing_settle_tau_s": 0.0}})
+
+
 def test_standing_anchor_adds_a_still_clip_under_the_zero_command():
     from runlab.models.config import config_from_raw
     from runlab.models.train_cmg import with_standing_anchor

@@ -133,6 +133,11 @@ class TrainConfig:
     input_noise: float = 0.02  # Gaussian std on the motion input, z units
     ema_decay: float = 0.0  # validate and export a moving average of the weights (0: off)
     standing_anchor_s: float = 0.0  # a training clip of the standing frame held still (0: off)
+    # Clips that start at the standing frame plus a random joint offset (std in rad) and settle
+    # back to it under the zero command (runlab/models/train_cmg.py): standing an attractor.
+    standing_settle_clips: int = 0
+    standing_settle_offset_rad: float = 0.05
+    standing_settle_tau_s: float = 0.3
     val_windows: int = 512
     threads: int = 1  # torch intra-op threads (0: the free cores; runlab/threads.py)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
@@ -291,6 +296,10 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         )
     if cfg.train.standing_anchor_s < 0:
         raise ConfigError(f"{where} [train] standing_anchor_s must be >= 0")
+    if cfg.train.standing_settle_clips < 0 or cfg.train.standing_settle_tau_s <= 0:
+        raise ConfigError(
+            f"{where} [train] standing_settle_clips must be >= 0 and standing_settle_tau_s > 0"
+        )
     if not 0.0 <= cfg.train.ema_decay < 1.0:
         raise ConfigError(f"{where} [train] ema_decay must be in [0, 1), got {cfg.train.ema_decay}")
     sel = cfg.train.selection

@@ -136,6 +136,34 @@ def with_standing_anchor(train: ClipArrays, standing: np.ndarray, seconds: float
     return ClipArrays((*train.clips, anchor), train.fps, train.joint_names, train.source)
 
 
+def with_settling_anchors(
+    train: ClipArrays,
+    standing: np.ndarray,
+    count: int,
+    seconds: float,
+    offset_rad: float,
+    tau_s: float,
+    seed: int,
+) -> ClipArrays:
+    """The training clips plus ``count`` clips that start at ``standing`` moved by a random joint
+    offset and settle back to it (exponentially, time constant ``tau_s``) under the zero command.
+
+    A still anchor makes standing a fixed point of the data, but a generator that is pushed off
+    it by its own rounding need not come back: these clips show the return, so standing becomes
+    an attractor of the autoregressive rollout."""
+    rng = np.random.default_rng(seed)
+    n = max(2, round(seconds * train.fps))
+    t = np.arange(n)[:, None] / train.fps
+    q0 = np.asarray(standing[:NUM_JOINTS], dtype=np.float64)[None]
+    clips = list(train.clips)
+    for i in range(count):
+        offset = rng.normal(0.0, offset_rad, (1, NUM_JOINTS))
+        q = q0 + offset * np.exp(-t / tau_s)
+        qd = -offset / tau_s * np.exp(-t / tau_s)
+        clips.append(Clip(f"standing-settle-{i}", q, qd, np.zeros((n, 3)), np.ones((n, 2))))
+    return ClipArrays(tuple(clips), train.fps, train.joint_names, train.source)
+
+
 def window_feature(windows: Windows, feature: str) -> np.ndarray:
     """Per window, the mean of what the sampler balances: planar speed, vx, or gait speed
     |(vx, vy, r ωz)| (runlab.models.gait_speed). Planar speed files turning in place
@@ -217,9 +245,14 @@ class Trainer:
         self.standing = torch.tensor(standing_frame(split), dtype=torch.float32)
         self.joint_names = split.train.joint_names
         train = split.train
+        anchor = self.standing.double().numpy()
         if tc.standing_anchor_s > 0:
-            anchor = self.standing.double().numpy()
             train = with_standing_anchor(train, anchor, tc.standing_anchor_s)
+        if tc.standing_settle_clips > 0:
+            train = with_settling_anchors(
+                train, anchor, tc.standing_settle_clips, 6 * tc.standing_settle_tau_s + 1.0,
+                tc.standing_settle_offset_rad, tc.standing_settle_tau_s, seed,
+            )  # fmt: skip
         self.train_w = make_windows(train, tc.rollout + 1)
         self.val_clips = split.val
         self.val_w = make_windows(split.val, tc.rollout + 1)
