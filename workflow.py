@@ -234,6 +234,9 @@ def _run(stage: Stage, ctx: StageContext, force: bool) -> int:
     except ConfigError as exc:
         print(f"{stage.name}: configuration error: {exc}", file=sys.stderr)
         return 2
+    except StoreError as exc:  # a store that cannot be written: before any work
+        print(f"{stage.name}: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
     ctx.data_root.mkdir(parents=True, exist_ok=True)
     db = ctx.data_root / ".doit.db"
     loader = ModuleTaskLoader(tasks)

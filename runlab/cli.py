@@ -85,6 +85,10 @@ def _parser() -> argparse.ArgumentParser:
     p = sub.add_parser("verify", parents=[common], help="re-hash the data files of versions")
     p.add_argument("versions", nargs="*", help="default: every version")
     p = sub.add_parser(
+        "clean", parents=[common], help="delete data files no commit references (killed writers)"
+    )
+    p.add_argument("--dry-run", action="store_true", help="list them, delete nothing")
+    p = sub.add_parser(
         "sampler",
         parents=[common],
         help="speed-balanced sampling of training windows: weights and histograms",
@@ -181,6 +185,11 @@ def _run(args: argparse.Namespace) -> tuple[Any, Any, int]:
     if cmd == "verify":
         v = queries.verify(store, args.versions or None).as_dict()
         return v, render.verify(v), 0 if v["ok"] else 1
+    if cmd == "clean":
+        c = queries.clean(store, args.dry_run)
+        verb = "would delete" if c["dry_run"] else "deleted"
+        text = f"{verb} {c['files']} untracked file(s), {c['bytes'] / 2**20:.1f} MiB"
+        return c, text, 0
     if cmd == "sampler":
         from runlab.datasets.sampler import sampler_for
         from runlab.datasets.torch_dataset import WindowDataset

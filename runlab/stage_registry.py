@@ -73,9 +73,17 @@ BACKENDS = OneOf("local", "process", "ray")
 
 
 def _retarget_config(ctx: StageContext) -> Any:
+    """The config with its overrides, and a store a commit can be written to: both before any
+    stage of the call runs."""
+    from runlab.datasets.store_config import load_store_config
+    from runlab.datasets.writable import check_store_writable
+    from runlab.paths import store_dir
     from runlab.pipeline.retarget.config import load_retarget_config
 
-    return load_retarget_config(overrides=ctx.options.get("set"))
+    config = load_retarget_config(overrides=ctx.options.get("set"))
+    store = Path(ctx.options.get("store") or store_dir(ctx.data_root))
+    check_store_writable(store, load_store_config().batches.min_free_mb)
+    return config
 
 
 def _curate_config(ctx: StageContext) -> Any:
@@ -136,6 +144,18 @@ STAGES: tuple[Stage, ...] = (
             Option("--backend", "local, process or ray", BACKENDS, "process"),
             Option("--ray-address", "Ray cluster address (default: start a local instance)"),
             Option("--store", "clip store folder (default: <data>/store)"),
+            Option(
+                "--retry-failed",
+                "retarget clips the store holds as failed",
+                None,
+                False,
+                "store_true",
+            ),
+            Option(
+                "--commit-every",
+                "commit every N clips (default: [batches] clips of assets/store.toml)",
+                positive_int,
+            ),
             Option(
                 "--set",
                 "override a retarget config value, e.g. --set ik.max_iterations=4",

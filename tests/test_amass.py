@@ -288,7 +288,7 @@ def test_nan_and_inf_count_frames(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("n", [0, 1])
 def test_too_few_frames(tmp_path: Path, n: int) -> None:
-    expect_error(write(tmp_path / f"short{n}_poses.npz", smplh_arrays(n=n)), "trans", "two")
+    expect_error(write(tmp_path / f"short{n}_poses.npz", smplh_arrays(n=n)), "trans", "frame")
 
 
 @pytest.mark.parametrize("fps", [0.0, 10.0, 1000.5, -60.0, np.nan])

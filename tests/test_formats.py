@@ -590,3 +590,27 @@ def test_resample_keeps_duration_and_samples(g1):
     np.testing.assert_allclose(np.linalg.norm(out.root_quat, axis=1), 1.0, atol=1e-12)
     odd = resample_robot_motion(_motion(g1, n=12, fps=30.0), 50.0)  # 11/30 s
     assert 0 <= 11 / 30 - odd.duration < 1 / 50
+
+
+@pytest.mark.parametrize("fps", [1e6, 5.0])
+def test_every_robot_format_refuses_an_implausible_frame_rate(g1, tmp_path, fps):
+    motion = _motion(g1, fps=50.0)
+    csv = tmp_path / "m.csv"
+    write_robot_motion(motion, csv)
+    sidecar_path(csv).write_text(json.dumps({"fps": fps}))
+    npz = tmp_path / "m.npz"
+    write_robot_motion(motion, npz)
+    _rewrite(npz, fps=np.array([fps]))
+    pkl = tmp_path / "m.pkl"
+    with pkl.open("wb") as f:
+        pickle.dump({"fps": fps, "root_pos": motion.root_pos, "root_rot": motion.root_quat,
+                     "dof_pos": motion.joint_pos}, f)  # fmt: skip
+    for path in (csv, npz, pkl):
+        with pytest.raises(MotionFileError, match=r"implausible frame rate .*\(10, 1000\]"):
+            read_robot_motion(path)
+
+
+def test_bvh_refuses_an_implausible_frame_time(tmp_path):
+    path = _bvh(_lafan_like(), [{}, {}], 1e-6, tmp_path / "fast.bvh")
+    with pytest.raises(MotionFileError, match=r"fast\.bvh.*implausible frame rate"):
+        read_bvh(path)

@@ -182,3 +182,49 @@ def test_not_a_pickle_names_the_file(tmp_path):
     path.write_bytes(b"\x80\x02}q\x00(X")
     with pytest.raises(pickle.UnpicklingError, match=r"broken\.pkl"):
         load_pickle(path)
+
+
+def _tiny_pickles() -> dict[str, bytes]:
+    """Pickles of a few dozen bytes that ask for about 1 GB."""
+    import struct
+
+    from numpy._core.multiarray import _reconstruct
+
+    giga = 10**9
+    return {
+        "declared bytes": b"\x80\x04\x8e" + struct.pack("<Q", giga) + b".",
+        "declared string": b"\x80\x04\x8d" + struct.pack("<Q", giga) + b".",
+        "bytearray(n)": pickle.dumps(_Evil(bytearray, (giga,)), protocol=2),
+        "list(range(n))": pickle.dumps(_Evil(list, (range(giga // 8),)), protocol=4),
+        "empty array": pickle.dumps(
+            _Evil(_reconstruct, (np.ndarray, (giga // 8,), np.dtype("f8"))), protocol=2
+        ),
+    }
+
+
+@pytest.mark.parametrize("kind", list(_tiny_pickles()))
+def test_a_tiny_pickle_cannot_allocate_a_gigabyte(tmp_path, kind):
+    import tracemalloc
+
+    data = _tiny_pickles()[kind]
+    assert len(data) < 200
+    path = _write_bytes(tmp_path / "tiny.pkl", data)
+    tracemalloc.start()
+    try:
+        with pytest.raises(pickle.UnpicklingError, match=r"tiny\.pkl: (refused|not a readable)"):
+            load_pickle(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 64 * 2**20, f"{kind}: peak {peak / 2**20:.0f} MiB"
+
+
+def test_a_large_legitimate_array_is_within_budget(tmp_path):
+    big = np.random.default_rng(0).normal(size=(2_000_000,))  # 16 MB, more than the floor
+    loaded = load_pickle(_write(tmp_path / "big.pkl", {"x": big}, 4))
+    np.testing.assert_array_equal(loaded["x"], big)
+
+
+def _write_bytes(path: Path, data: bytes) -> Path:
+    path.write_bytes(data)
+    return path

@@ -70,7 +70,7 @@ def test_smplh_and_smplx_sources_are_retargeted_with_the_synthetic_model(mixed_s
     assert human["body_models"] == "synthetic"
     rows = {r["clip_id"]: r for r in store.clips().to_pylist()}
     assert rows["S01/side_step_smplx"]["source_format"] == "amass-smplx"
-    assert rows["S01/side_step_smplx"]["body_model"] == "synthetic"
+    assert rows["S01/side_step_smplx"]["body_model"].startswith("synthetic#")
     assert rows["S01/side_step_smplx"]["q_penetration_pct"] == 0.0
 
 
@@ -98,3 +98,36 @@ def test_imported_motion_matches_what_was_exported(mixed_store, tmp_path):
         np.testing.assert_allclose(back.joint_pos, motion.joint_pos, atol=1e-5)
         np.testing.assert_allclose(np.abs(np.sum(back.root_quat * motion.root_quat, axis=1)), 1.0,
                                    atol=1e-5)  # fmt: skip
+
+
+def test_frame_rate_and_length_are_checked_the_same_way_for_every_importer(mixed_store, tmp_path):
+    """A GMR pickle at 1e6 fps and one that lasts less than two store frames are failed with a
+    one-line reason naming the file; a good clip of the same batch is stored."""
+    import pickle
+
+    _, _, _, motion = mixed_store
+    src = tmp_path / "g1"
+    src.mkdir()
+    write_robot_motion(motion, src / "good.csv")
+
+    def gmr(name: str, fps: float, frames: int) -> None:
+        content = {
+            "fps": fps,
+            "root_pos": motion.root_pos[:frames],
+            "root_rot": motion.root_quat[:frames][:, [1, 2, 3, 0]],
+            "dof_pos": motion.joint_pos[:frames],
+        }
+        with (src / name).open("wb") as f:
+            pickle.dump(content, f)
+
+    gmr("megahertz.pkl", 1e6, 40)
+    gmr("blink.pkl", 1000.0, 10)  # 9 ms: one frame at 50 Hz
+    config = load_retarget_config()
+    summary = run_retarget(src, tmp_path / "store", config, None, True, progress=False)
+    assert summary["counts"]["retargeted"] == 1, summary["failed"]
+    errors = {f["clip_id"]: f["error"] for f in summary["failed"]}
+    assert set(errors) == {"megahertz", "blink"}
+    assert "megahertz.pkl" in errors["megahertz"]
+    assert "implausible frame rate" in errors["megahertz"]
+    assert "blink.pkl" in errors["blink"] and "fewer than 2 frames" in errors["blink"]
+    assert all("\n" not in e for e in errors.values())

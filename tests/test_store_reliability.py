@@ -112,7 +112,28 @@ def test_sigkill_mid_commit_keeps_previous_version_and_next_run_completes(tmp_pa
         meta = runlab_metadata(commit_info(store.frames_uri, frames_meta))
         assert meta["rolled_back"] == [1]  # the killed writer's frames commit was undone
     else:
-        assert queries.verify(store).untracked["frames"]  # its half-written file is reported
+        debris = queries.verify(store).untracked["frames"]  # its half-written file is reported
+        assert debris
+        hash_before = queries.content_hash(store, 1, recompute=True)
+        dry = _store_cli(root, "clean", "--dry-run", "--json")
+        assert dry["files"] == len(debris) and (root / "frames" / debris[0]).exists()
+        done = _store_cli(root, "clean", "--json")
+        assert done["removed"] == {"frames": debris} and not (root / "frames" / debris[0]).exists()
+        assert not queries.verify(store).untracked and queries.verify(store).ok
+        assert queries.content_hash(store, 1, recompute=True) == hash_before
+
+
+def _store_cli(root: Path, *args: str) -> dict:
+    import json
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-m", "runlab", "--store", str(root), "store", *args],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
 
 
 def _writer(root: str, writer: int, commits: int) -> None:

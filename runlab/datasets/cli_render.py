@@ -124,7 +124,7 @@ def verify(v: dict[str, Any]):
     for table, files in v["untracked"].items():
         parts.append(
             f"  [dim]{table}: {len(files)} untracked file(s) (debris of killed writers; "
-            "safe to delete)[/dim]"
+            "`runlab store clean` deletes them)[/dim]"
         )
     return Group(*parts)
 

@@ -164,12 +164,34 @@ def verify(store: ClipStore, versions: Iterable[int | str] | None = None) -> Ver
                         recorded.get(path),
                         use_cache=False,
                     )
-    untracked = {}
+    return VerifyReport(
+        chosen, sorted(seen.values(), key=lambda c: (c.table, c.path)), untracked_files(store)
+    )
+
+
+def untracked_files(store: ClipStore) -> dict[str, list[str]]:
+    """Per table, the data files no commit references or recorded: what a writer killed
+    between writing its files and committing them leaves behind."""
+    out = {}
     for table in ("frames", "stats", "clips", "tags"):
         uri = store.uri(table)
         latest_t = delta_log.latest_version(uri)
         referenced = set(delta_log.active_files(uri, latest_t)) if latest_t is not None else set()
         found = integrity.untracked_files(uri, store.recorded_hashes(table), referenced)
         if found:
-            untracked[table] = found
-    return VerifyReport(chosen, sorted(seen.values(), key=lambda c: (c.table, c.path)), untracked)
+            out[table] = found
+    return out
+
+
+def clean(store: ClipStore, dry_run: bool = False) -> dict[str, Any]:
+    """Delete the untracked files (under the store's writer lock, so no commit is in flight);
+    no version reads them, so every version stays as it was."""
+    store._require()
+    with store.lock():
+        found = untracked_files(store)
+        paths = [Path(store.uri(t)) / name for t, names in found.items() for name in names]
+        size = sum(p.stat().st_size for p in paths)
+        if not dry_run:
+            for path in paths:
+                path.unlink()
+    return {"removed": found, "files": len(paths), "bytes": size, "dry_run": dry_run}

@@ -23,6 +23,13 @@ class WriteSettings:
 
 
 @dataclass(frozen=True)
+class BatchSettings:
+    clips: int  # commit every this many clips ...
+    seconds: float  # ... or this many seconds, whichever comes first
+    min_free_mb: float  # free space a write needs before it starts
+
+
+@dataclass(frozen=True)
 class RetryPolicy:
     lock_timeout_s: float
     commit_attempts: int
@@ -57,6 +64,7 @@ class StoreConfig:
     split: SplitSettings
     sampler: SamplerSettings
     raw: dict[str, Any]
+    batches: BatchSettings = BatchSettings(50, 300.0, 256.0)
 
     @property
     def bins_hash(self) -> str:
@@ -107,6 +115,14 @@ def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
     if samp["feature"] not in HISTOGRAMS:
         raise ConfigError(f"[sampler] feature must be one of {HISTOGRAMS}, not {samp['feature']!r}")
     w = _section(raw, "write")
+    b = raw.get("batches", {})
+    batches = BatchSettings(
+        int(b.get("clips", 50)), float(b.get("seconds", 300.0)), float(b.get("min_free_mb", 256.0))
+    )
+    if batches.clips < 1 or batches.seconds <= 0 or batches.min_free_mb < 0:
+        raise ConfigError(
+            f"assets/{STORE_CONFIG} [batches]: clips must be >= 1, seconds > 0, min_free_mb >= 0"
+        )
     return StoreConfig(
         bins=bins,
         write=WriteSettings(
@@ -129,6 +145,7 @@ def store_config_from_raw(raw: dict[str, Any]) -> StoreConfig:
             str(samp["feature"]), float(samp["alpha"]), float(samp["max_weight_ratio"])
         ),
         raw=raw,
+        batches=batches,
     )
 
 

@@ -61,7 +61,7 @@ class HumanOverlay:
 def _body_models(row: dict[str, Any], data_root: Path) -> tuple[Path, bool]:
     from runlab.pipeline.sources.body_model import resolve_body_model_folder
 
-    stored = row.get("body_model")
+    stored = (row.get("body_model") or "").rpartition("#")[0] or row.get("body_model")
     if stored and stored != "synthetic":
         return Path(stored), False
     return resolve_body_model_folder(None, data_root)

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from runlab.pipeline.errors import MotionFileError, SkippedFile
+from runlab.pipeline.sources.formats import _checks
 
 _IK_CACHE: dict[str, Any] = {}
 
@@ -28,6 +29,8 @@ class ClipJob:
     config_raw: dict[str, Any]
     body_models: Path | None
     body_models_synthetic: bool
+    # AMASS clips: "<folder or synthetic>#<fingerprint of the model files>", part of the skip key
+    body_model_key: str | None = None
 
 
 @dataclass
@@ -64,14 +67,21 @@ def _human_skeleton(job: ClipJob, fps: float):
 
         if job.body_models is None:
             raise ValueError(f"{job.path}: an AMASS clip needs a body-model folder, none was given")
-        motion = resample(read_amass(job.path), fps)
+        raw = read_amass(job.path)
+        motion = resample(raw, fps)
+        _checks.require_resampled_frames(job.path, raw.n_frames, raw.fps, motion.n_frames, fps)
         model = BodyModel.load(job.body_models, motion.model_type, motion.gender,
                                motion.betas.shape[0])  # fmt: skip
         return skeleton_motion(motion, model)
     from runlab.pipeline.sources.formats.bvh import read_bvh
     from runlab.pipeline.sources.human_skeleton import resample_skeleton
 
-    return resample_skeleton(read_bvh(job.path), fps)
+    raw_bvh = read_bvh(job.path)
+    skeleton = resample_skeleton(raw_bvh, fps)
+    _checks.require_resampled_frames(
+        job.path, raw_bvh.n_frames, raw_bvh.fps, skeleton.n_frames, fps
+    )
+    return skeleton
 
 
 def _robot_columns(result_motion, kin, contact) -> dict[str, np.ndarray]:
@@ -87,11 +97,8 @@ def _robot_columns(result_motion, kin, contact) -> dict[str, np.ndarray]:
     }
 
 
-def process_clip(job: ClipJob) -> ClipOutcome:
-    from runlab.robot import load_g1
-
-    start = time.perf_counter()
-    row: dict[str, Any] = {
+def _base_row(job: ClipJob) -> dict[str, Any]:
+    return {
         "clip_id": job.clip_id,
         "status": "failed",
         "source_file": str(job.path),
@@ -101,11 +108,31 @@ def process_clip(job: ClipJob) -> ClipOutcome:
         "accepted": True,
         "reject_reasons": [],
         "motion_class": "unclassified",
+        "body_model": job.body_model_key,
     }
-    try:
-        from runlab.config import config_hash
 
-        row["retarget_config_hash"] = config_hash(job.config_raw)
+
+def lost_outcome(job: ClipJob, reason: str) -> ClipOutcome:
+    """The failed outcome of a clip whose worker process died."""
+    row = _base_row(job)
+    row["retarget_config_hash"] = _config_hash(job.config_raw)
+    row["error"] = f"{job.path}: {reason}"
+    return ClipOutcome(job.clip_id, row, None, error=row["error"])
+
+
+def _config_hash(raw: dict[str, Any]) -> str:
+    from runlab.config import config_hash
+
+    return config_hash(raw)
+
+
+def process_clip(job: ClipJob) -> ClipOutcome:
+    from runlab.robot import load_g1
+
+    start = time.perf_counter()
+    row = _base_row(job)
+    try:
+        row["retarget_config_hash"] = _config_hash(job.config_raw)
         g1 = load_g1()
         config = _config(job.config_raw)
         fps = float(config.raw["output_fps"])
@@ -151,10 +178,7 @@ def _retarget(job: ClipJob, config, g1, fps: float):
         "gender": str(human.meta.get("gender", "")),
         "source_format": human.source_format,
         "scale_fit": result.scale.as_dict(),
-        "body_model": (
-            "synthetic" if job.body_models_synthetic else str(job.body_models)
-        ) if job.kind == "amass" else None,
-    }  # fmt: skip
+    }
     return columns, meta, result.metrics
 
 
@@ -165,7 +189,9 @@ def _import_robot(job: ClipJob, g1, fps: float):
     from runlab.pipeline.sources.formats import read_robot_motion
     from runlab.pipeline.sources.formats.resample_robot import resample_robot_motion
 
-    motion = resample_robot_motion(read_robot_motion(job.path), fps).reordered(g1.joint_names)
+    raw = read_robot_motion(job.path)
+    motion = resample_robot_motion(raw, fps).reordered(g1.joint_names)
+    _checks.require_resampled_frames(job.path, raw.n_frames, raw.fps, motion.n_frames, fps)
     cfg = job.config_raw["contacts"]
     # No human source: contacts come from the robot's own soles (same rule as for humans).
     kin = compute_kinematics(motion.qpos, fps, g1)

@@ -32,7 +32,12 @@ def check_targets(aggregate: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def run(ctx: StageContext) -> dict[str, Any]:
-    from runlab.pipeline.retarget.batch import BatchFailed, run_retarget
+    from runlab.pipeline.retarget.batch import (
+        BatchFailed,
+        CommitFailed,
+        RetargetInterrupted,
+        run_retarget,
+    )
     from runlab.pipeline.retarget.config import load_retarget_config
     from runlab.pipeline.sources.body_model import resolve_body_model_folder
 
@@ -51,8 +56,10 @@ def run(ctx: StageContext) -> dict[str, Any]:
             workers=int(opts.get("workers") or 1),
             backend=opts.get("backend") or "process",
             ray_address=opts.get("ray_address"),
+            retry_failed=bool(opts.get("retry_failed")),
+            commit_every=opts.get("commit_every"),
         )
-    except BatchFailed as exc:
+    except (BatchFailed, CommitFailed, RetargetInterrupted) as exc:
         raise StageFailed(str(exc)) from None
     if synthetic:
         summary["notes"] = [

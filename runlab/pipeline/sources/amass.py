@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 
 from runlab.pipeline.errors import MotionFileError, SkippedFile
+from runlab.pipeline.sources.formats import _checks
 from runlab.pipeline.sources.motion import HumanMotion
 from runlab.pipeline.sources.npz import READ_ERRORS, open_npz
 from runlab.pipeline.sources.skeleton import ModelType, joint_names
 
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate")  # SMPL-H spelling, SMPL-X spelling
-FPS_RANGE = (10.0, 1000.0)  # open below, closed above
 GENDERS = {
     "male": "male",
     "m": "male",
@@ -254,11 +254,7 @@ class _Reader:
         key = present[0]
         if len({*values.values()}) > 1:
             raise self.fail(key, f"the two frame-rate keys disagree: {values}")
-        fps = values[key]
-        low, high = FPS_RANGE
-        if not (np.isfinite(fps) and low < fps <= high):
-            raise self.fail(key, f"implausible frame rate {fps} (expected within ({low}, {high}])")
-        return fps, key
+        return _checks.frame_rate(self.path, key, values[key]), key
 
     def betas(self) -> tuple[np.ndarray, int]:
         betas = self.numeric("betas")
@@ -304,8 +300,7 @@ class _Reader:
         trans = self.frames("trans", 3)
         self._same_frames([(pose_key, rotations), ("trans", trans)])
         self.finite("trans", trans)
-        if trans.shape[0] < 2:
-            raise self.fail("trans", f"{trans.shape[0]} frame(s): a motion needs at least two")
+        _checks.require_frames(self.path, "trans", trans.shape[0])
         fps, fps_key = self.fps()
         betas, stored = self.betas()
         meta: dict[str, Any] = {

@@ -351,3 +351,21 @@ def resolve_body_model_folder(user_folder: Path | None, data_root: Path) -> tupl
     if not synthetic_models_current(folder):
         write_synthetic_body_models(folder)
     return folder, True
+
+
+def body_model_fingerprint(folder: Path) -> str:
+    """sha256 over the model files ``folder`` provides (type, gender, content): part of a clip's
+    skip key, so adding or replacing a model file retargets the AMASS clips it poses."""
+    import hashlib
+
+    from runlab.config import file_sha256
+
+    h = hashlib.sha256()
+    for model_type in MODEL_TYPES:
+        for gender in GENDERS:
+            try:
+                path = find_model_file(folder, model_type, gender)  # type: ignore[arg-type]
+            except BodyModelError:
+                continue
+            h.update(f"{model_type}/{gender}:{file_sha256(path)}\n".encode())
+    return h.hexdigest()

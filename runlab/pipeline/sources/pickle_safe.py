@@ -11,11 +11,18 @@ object are recognised and turned into plain arrays instead of being imported:
   constructor from their stored arrays and densified.
 
 Every value of the result is therefore built from NumPy arrays, builtins and containers only.
+
+A pickle is also a program that can ask for memory: a few bytes may declare a 1 GB string or call
+``bytearray(10**9)``. The reader first walks the opcodes (every declared length must fit in the
+file), then counts what the admitted constructors would allocate against a budget proportional to
+the file's size (``memory_budget``), and refuses the file before allocating past it.
 """
 
 from __future__ import annotations
 
+import io
 import pickle
+import pickletools
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -61,6 +68,88 @@ def _builtin_globals() -> dict[tuple[str, str], Any]:
 
 
 _ALLOWED: dict[tuple[str, str], Any] = {**_NUMPY_GLOBALS, **_builtin_globals()}
+
+BUDGET_FLOOR_BYTES = 16 * 2**20  # what any small file may allocate (dicts, a small dense matrix)
+BUDGET_PER_FILE_BYTE = 8  # arrays are stored in the file; densifying a sparse matrix grows them
+_SIZE_LIMITED = ("bytes", "bytearray", "list", "tuple", "set", "frozenset", "dict")
+
+
+def memory_budget(file_bytes: int) -> int:
+    """Bytes a pickle of ``file_bytes`` may allocate while it is read."""
+    return BUDGET_FLOOR_BYTES + BUDGET_PER_FILE_BYTE * file_bytes
+
+
+class _Budget:
+    """Counts bytes the admitted constructors are asked to allocate; refuses past the limit."""
+
+    def __init__(self, path: Path, limit: int):
+        self.path, self.limit, self.used = path, limit, 0
+
+    def take(self, nbytes: int, what: str) -> None:
+        self.used += max(int(nbytes), 0)
+        if self.used > self.limit:
+            raise pickle.UnpicklingError(
+                f"{self.path}: refused: {what} would make a {self.path.stat().st_size}-byte "
+                f"pickle allocate more than {self.limit / 2**20:.0f} MiB"
+            )
+
+
+def _requested_bytes(args: tuple[Any, ...]) -> int:
+    """What a container or bytes constructor allocates for its first argument, when that is
+    not already a materialised object of the file: an int size or a lazy range."""
+    if not args:
+        return 0
+    first = args[0]
+    if isinstance(first, bool):
+        return 0
+    if isinstance(first, int):
+        return first
+    if isinstance(first, range):
+        return 8 * len(first)
+    return 0
+
+
+def _array_bytes(shape: Any, dtype: Any) -> int:
+    try:
+        count = int(np.prod(np.asarray(shape, dtype=np.int64).reshape(-1), dtype=np.float64))
+        return count * np.dtype(dtype).itemsize
+    except (TypeError, ValueError, OverflowError):
+        return 0
+
+
+def _metered(key: tuple[str, str], target: Any, budget: _Budget) -> Any:
+    """``target`` wrapped so that what it would allocate is charged to ``budget`` first."""
+    module, name = key
+    if name == "_reconstruct":
+
+        def reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+            budget.take(_array_bytes(shape, dtype), f"an array of shape {shape}")
+            return target(subtype, shape, dtype)
+
+        return reconstruct
+    if name == "_reconstructor":
+
+        def reconstructor(cls: Any, base: Any, state: Any) -> Any:
+            budget.take(_requested_bytes((state,)), f"{getattr(base, '__name__', base)}({state!r})")
+            return target(cls, base, state)
+
+        return reconstructor
+    if name == "encode":
+
+        def encode(obj: Any, encoding: str = "utf-8", errors: str = "strict") -> Any:
+            if str(encoding).replace("-", "").lower() not in ("latin1", "utf8"):
+                raise pickle.UnpicklingError(f"{budget.path}: refused codec {encoding!r}")
+            return target(obj, encoding, errors)
+
+        return encode
+    if name in _SIZE_LIMITED and module in ("builtins", "__builtin__"):
+
+        def construct(*args: Any, **kwargs: Any) -> Any:
+            budget.take(_requested_bytes(args), f"{name}({args[0]!r})" if args else name)
+            return target(*args, **kwargs)
+
+        return construct
+    return target
 
 
 class _Placeholder:
@@ -123,13 +212,14 @@ def _placeholder_for(module: str, name: str) -> type[_Placeholder] | None:
 
 
 class _RestrictedUnpickler(pickle.Unpickler):
-    def __init__(self, file: Any, path: Path):
+    def __init__(self, file: Any, path: Path, budget: _Budget):
         super().__init__(file, encoding="latin1")
         self._path = path
+        self._budget = budget
 
     def find_class(self, module: str, name: str) -> Any:
         if (module, name) in _ALLOWED:
-            return _ALLOWED[(module, name)]
+            return _metered((module, name), _ALLOWED[(module, name)], self._budget)
         placeholder = _placeholder_for(module, name)
         if placeholder is not None:
             return placeholder
@@ -139,7 +229,7 @@ class _RestrictedUnpickler(pickle.Unpickler):
         )
 
 
-def _to_array(obj: _Placeholder, path: Path) -> np.ndarray:
+def _to_array(obj: _Placeholder, path: Path, budget: _Budget) -> np.ndarray:
     state = obj.state_dict()
     if isinstance(obj, _SparsePlaceholder):
         import scipy.sparse as sp
@@ -153,6 +243,7 @@ def _to_array(obj: _Placeholder, path: Path) -> np.ndarray:
                 np.asarray(state["indices"]),
                 np.asarray(state["indptr"]),
             )
+            budget.take(_array_bytes(tuple(shape), np.float64), f"a dense {tuple(shape)} matrix")
             build = sp.csc_matrix if obj.fmt == "csc" else sp.csr_matrix
             return np.asarray(build(parts, shape=tuple(shape)).toarray())
         except (KeyError, TypeError, ValueError) as exc:
@@ -164,21 +255,32 @@ def _to_array(obj: _Placeholder, path: Path) -> np.ndarray:
             f"{path}: chumpy object {obj.origin} has no stored value 'x' (only plain chumpy "
             "values can be read, not chumpy expressions)"
         )
-    value = _convert(state["x"], path)
+    value = _convert(state["x"], path, budget)
     return np.asarray(value)
 
 
-def _convert(obj: Any, path: Path) -> Any:
+def _convert(obj: Any, path: Path, budget: _Budget) -> Any:
     """Replace every placeholder, however deeply nested in containers, by its array."""
     if isinstance(obj, _Placeholder):
-        return _to_array(obj, path)
+        return _to_array(obj, path, budget)
     if isinstance(obj, dict):
-        return {k: _convert(v, path) for k, v in obj.items()}
+        return {k: _convert(v, path, budget) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_convert(v, path) for v in obj]
+        return [_convert(v, path, budget) for v in obj]
     if isinstance(obj, tuple):
-        return tuple(_convert(v, path) for v in obj)
+        return tuple(_convert(v, path, budget) for v in obj)
     return obj
+
+
+def _check_declared_lengths(data: bytes, path: Path) -> None:
+    """Walk the opcodes without building anything: a string, bytes or frame whose declared
+    length runs past the end of the file is refused here, before the unpickler would allocate
+    the declared size."""
+    try:
+        for _ in pickletools.genops(data):
+            pass
+    except (ValueError, EOFError) as exc:
+        raise pickle.UnpicklingError(f"{path}: not a readable pickle: {exc}") from exc
 
 
 def load_pickle(path: str | Path) -> Any:
@@ -188,13 +290,16 @@ def load_pickle(path: str | Path) -> Any:
     refused object is never constructed.
     """
     path = Path(path)
-    with path.open("rb") as f:
+    data = path.read_bytes()
+    _check_declared_lengths(data, path)
+    budget = _Budget(path, memory_budget(len(data)))
+    with io.BytesIO(data) as f:
         try:
-            raw = _RestrictedUnpickler(f, path).load()
+            raw = _RestrictedUnpickler(f, path, budget).load()
         except pickle.UnpicklingError as exc:
             if str(path) in str(exc):  # a refused global: the message is complete
                 raise
             raise pickle.UnpicklingError(f"{path}: not a readable pickle: {exc}") from exc
         except (EOFError, ValueError, TypeError, AttributeError, IndexError, KeyError) as exc:
             raise pickle.UnpicklingError(f"{path}: not a readable pickle: {exc}") from exc
-    return _convert(raw, path)
+    return _convert(raw, path, budget)

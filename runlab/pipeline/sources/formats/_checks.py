@@ -17,6 +17,9 @@ from runlab.pipeline.sources.robot_motion import RobotMotion
 from runlab.robot import NUM_JOINTS, load_g1
 
 MIN_FRAMES = 2  # velocities (central differences) and durations need two samples
+# Frame rates a motion file may declare (open below, closed above): below 10 fps gait phases are
+# not sampled, above 1000 fps the value is almost surely seconds per frame or a unit mix-up.
+FPS_RANGE = (10.0, 1000.0)
 QUAT_NORM_TOL = 1e-3  # |norm - 1| up to this is rounding (float32, 6-digit text) and is normalised
 
 Locate = Callable[[int], str]
@@ -77,8 +80,11 @@ def wxyz_to_xyzw(quat: np.ndarray) -> np.ndarray:
     return np.asarray(quat)[..., [1, 2, 3, 0]]
 
 
-def positive_fps(path: Path, key: str | None, value: Any) -> float:
-    """A frame rate stored as a number, a 0-d array or a 1-element array."""
+def frame_rate(path: Path, key: str | None, value: Any) -> float:
+    """A frame rate stored as a number, a 0-d array or a 1-element array, within FPS_RANGE.
+
+    Every importer (AMASS, BVH, CSV, npz, pkl) checks its rate here, so one file cannot be
+    refused in one format and stored as a one-frame clip in another."""
     try:
         array = np.asarray(value)
     except (TypeError, ValueError) as exc:
@@ -88,7 +94,24 @@ def positive_fps(path: Path, key: str | None, value: Any) -> float:
     fps = float(array.reshape(()))
     if not (np.isfinite(fps) and fps > 0):
         raise MotionFileError(path, key, f"frame rate must be positive and finite, got {fps}")
+    low, high = FPS_RANGE
+    if not low < fps <= high:
+        raise MotionFileError(
+            path, key, f"implausible frame rate {fps:g} fps (expected within ({low:g}, {high:g}])"
+        )
     return fps
+
+
+def require_resampled_frames(
+    path: Path, n_in: int, fps_in: float, n_out: int, fps_out: float
+) -> None:
+    """After resampling to the store's rate a motion must still have MIN_FRAMES frames."""
+    if n_out < MIN_FRAMES:
+        seconds = (n_in - 1) / fps_in
+        raise MotionFileError(
+            path, None, f"lasts {seconds:.4g} s ({n_in} frames at {fps_in:g} fps): fewer than "
+            f"{MIN_FRAMES} frames at the store's {fps_out:g} Hz",
+        )  # fmt: skip
 
 
 def g1_joint_names() -> tuple[str, ...]:

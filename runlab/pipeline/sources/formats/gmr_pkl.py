@@ -59,7 +59,7 @@ def read_gmr_pkl(path: str | Path) -> RobotMotion:
     if missing:
         have = sorted(str(k) for k in content)
         raise MotionFileError(path, missing[0], f"missing (the file has: {have})")
-    fps = _checks.positive_fps(path, "fps", content["fps"])
+    fps = _checks.frame_rate(path, "fps", content["fps"])
     root_pos = _array(path, "root_pos", content["root_pos"], 3)
     root_rot = _array(path, "root_rot", content["root_rot"], 4)
     dof_pos = _array(path, "dof_pos", content["dof_pos"], NUM_JOINTS)

@@ -46,7 +46,7 @@ def _sidecar_fps(path: Path) -> float | None:
         raise MotionFileError(side, "fps", 'missing: the sidecar must be {"fps": <number>}')
     if isinstance(content["fps"], bool):
         raise MotionFileError(side, "fps", f"frame rate must be a number, got {content['fps']!r}")
-    return _checks.positive_fps(side, "fps", content["fps"])
+    return _checks.frame_rate(side, "fps", content["fps"])
 
 
 def _parse_rows(path: Path, text: str) -> np.ndarray:
@@ -94,7 +94,7 @@ def read_lafan_csv(path: str | Path, fps: float | None = None) -> RobotMotion:
         raise MotionFileError(path, None, f"{_row(i)}, column {j + 1}: {rows[i, j]} is not finite")
     quat = _checks.unit_quaternions(path, None, _checks.xyzw_to_wxyz(rows[:, 3:7]), _row)
     if fps is not None:
-        rate, fps_source = _checks.positive_fps(path, None, fps), "argument"
+        rate, fps_source = _checks.frame_rate(path, None, fps), "argument"
     elif (side := _sidecar_fps(path)) is not None:
         rate, fps_source = side, "sidecar"
     else:

@@ -135,7 +135,7 @@ def read_mjlab_npz(path: str | Path, check_fk: bool = True) -> RobotMotion:
     archive = open_npz(path)
     with archive:
         npz = _Archive(path, archive)
-        fps = _checks.positive_fps(path, "fps", npz.numeric("fps"))
+        fps = _checks.frame_rate(path, "fps", npz.numeric("fps"))
         joint_pos = npz.frames("joint_pos", None, (NUM_JOINTS,))
         t = joint_pos.shape[0]
         _checks.require_frames(path, "joint_pos", t)
