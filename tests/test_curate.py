@@ -22,6 +22,7 @@ from runlab.pipeline.curate.commands import raw_command, smooth_command
 from runlab.pipeline.curate.config import load_curate_config
 from runlab.pipeline.curate.gait import STAND, WALK, classify, merge_short
 from runlab.pipeline.curate.mirror import body_permutation, mirror_columns
+from runlab.pipeline.curate.reject import reject_reasons
 from runlab.pipeline.curate.run import plan_curation, run_curate
 from runlab.robot import load_g1
 
@@ -101,6 +102,44 @@ def test_clips_and_segments_are_classified_from_speed_duty_and_cycle():
     assert mixed.motion_class == "mixed"
     assert [s["motion_class"] for s in mixed.segments] == ["walk", "run"]
     assert abs(mixed.segments[0]["stop"] - N // 2) < 0.5 * 50  # boundary within half a second
+
+
+def _contacts(n: int, events: list[tuple[float, int, float]]) -> np.ndarray:
+    """(n, 2) contacts at 50 Hz from (touchdown time, side or 2 for both feet, stance s)."""
+    c = np.zeros((n, 2))
+    for t, side, stance in events:
+        a, b = round(t * 50), round((t + stance) * 50)
+        for foot in (0, 1) if side == 2 else (side,):
+            c[a:b, foot] = 1.0
+    return c
+
+
+def test_only_periodic_alternating_steps_make_walking_or_running():
+    rng = np.random.default_rng(0)
+    n = 500  # 10 s
+    walking = [(0.1 + 0.55 * k, k % 2, 0.68) for k in range(18)]
+    jumps = [(0.2 + 0.6 * k, 2, 0.3) for k in range(16)]  # both feet land together: no steps
+    pivot = [(0.0, 0, 10.0)] + [(0.3 + t, 1, 0.15) for t in np.cumsum(rng.uniform(0.3, 1.2, 12))]
+    dance_times = np.cumsum(rng.uniform(0.15, 0.9, 20))
+    dance = [
+        (float(t), int(s), 0.2) for t, s in zip(dance_times, rng.integers(0, 2, 20), strict=True)
+    ]
+    speed = {"walking": 1.0, "jumps": 0.3, "pivot": 0.05, "dance": 0.42, "skate": 3.0}
+    skate = [(0.1 + 0.55 * k, k % 2, 0.68) for k in range(18)]  # 3 m/s at 109 steps/min: 1.65 m
+    got = {
+        name: classify(
+            np.full(n, speed[name]), _contacts(n, events)[:n], 50.0, CFG.classify
+        )
+        for name, events in [("walking", walking), ("jumps", jumps), ("pivot", pivot),
+                             ("dance", dance), ("skate", skate)]
+    }  # fmt: skip
+    assert got["walking"].motion_class == "walk"
+    for name in ("jumps", "pivot", "dance", "skate"):
+        assert got[name].motion_class == "other", (name, got[name].shares)
+        assert got[name].shares["other"] > CFG.classify["max_other_share"]
+    row = {"status": "ok", "motion_class": "other", "duration": 10.0, "speed_max": 0.4}
+    reasons = reject_reasons(row, CFG)
+    assert any("motion_class: other" in r for r in reasons)
 
 
 def test_short_segments_merge_into_their_neighbour():

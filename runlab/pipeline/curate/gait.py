@@ -1,21 +1,28 @@
-"""Motion classes per frame, per segment and per clip: standing, walking, running or mixed.
+"""Motion classes per frame, per segment and per clip: standing, walking, running, mixed
+locomotion, or other (not locomotion).
 
-Decided from three things: the smoothed speed, the duty factor (share of the gait cycle a foot is
-on the ground: walking > 0.5, running < 0.5 because of flight phases) and the gait cycle itself
-(median stride period between touchdowns of the same foot), which sets the window the duty factor
-is averaged over.
+Decided from four things: the smoothed speed, the duty factor (share of the gait cycle a foot is
+on the ground: walking > 0.5, running < 0.5 because of flight phases), the gait cycle (median
+stride period between touchdowns of the same foot), which sets the window the duty factor is
+averaged over, and whether the feet step periodically. A frame is walking or running only inside
+a bout of periodic gait: touchdowns that alternate left and right at step intervals within a
+cadence band and close to their neighbours', with a step length (speed × step time) a leg can
+make. Dance, jumps (both feet landing together), pivots on one foot and standing manipulation
+have no such bouts: their frames are "other", and a clip with more than ``max_other_share`` of
+them is class "other" (rejected by default, with the share in the reason).
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-STAND, WALK, RUN = 0, 1, 2
-NAMES = ("stand", "walk", "run")
+STAND, WALK, RUN, OTHER = 0, 1, 2, 3
+NAMES = ("stand", "walk", "run", "other")
 
 
 @dataclass(frozen=True)
@@ -49,9 +56,48 @@ def duty_factor(contact: np.ndarray, window: int) -> np.ndarray:
     return uniform_filter1d(both, size=max(int(window), 1), mode="nearest")
 
 
-def frame_labels(speed: np.ndarray, duty: np.ndarray, cfg: dict[str, Any]) -> np.ndarray:
+def periodic_gait(
+    contact: np.ndarray, speed: np.ndarray, fps: float, cfg: dict[str, Any]
+) -> np.ndarray:
+    """(T,) True inside bouts of alternating, regular steps (see the module docstring)."""
+    events = sorted(
+        (int(f), side) for side in range(contact.shape[1]) for f in touchdowns(contact[:, side])
+    )
+    lo, hi = cfg["min_step_s"], cfg["max_step_s"]
+    out = np.zeros(speed.shape, dtype=bool)
+    bout: list[int] = []  # frames of the touchdowns in the current bout
+
+    def close() -> None:
+        if len(bout) - 1 >= cfg["min_bout_steps"]:
+            out[bout[0] : bout[-1] + 1] = True
+
+    for (f0, s0), (f1, s1) in itertools.pairwise(events):
+        dt = (f1 - f0) / fps
+        step_ok = s1 != s0 and lo <= dt <= hi
+        if step_ok:
+            length = float(np.mean(speed[f0 : f1 + 1])) * dt
+            step_ok = length <= cfg["max_step_length_m"]
+        if step_ok and len(bout) >= 2:
+            previous = (bout[-1] - bout[-2]) / fps
+            step_ok = abs(dt - previous) <= cfg["step_regularity"] * max(dt, previous)
+        if step_ok:
+            bout.extend([f0, f1] if not bout else [f1])
+        else:
+            close()
+            bout = [f0, f1] if s1 != s0 and lo <= dt <= hi else []
+    close()
+    return out
+
+
+def frame_labels(
+    speed: np.ndarray, duty: np.ndarray, cfg: dict[str, Any], gait: np.ndarray | None = None
+) -> np.ndarray:
+    """STAND when slow with both feet mostly down; else WALK or RUN (by duty factor) inside
+    periodic gait, OTHER outside it (``gait`` None: every frame counts as gait)."""
     labels = np.full(speed.shape, WALK, dtype=np.int8)
     labels[duty < cfg["run_max_duty"]] = RUN
+    if gait is not None:
+        labels[~gait] = OTHER
     labels[(speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])] = STAND
     return labels
 
@@ -103,7 +149,8 @@ def classify(
     cycle = gait_cycle(contact, fps, cfg["min_cycle_s"], cfg["max_cycle_s"])
     window = round((cycle or cfg["default_cycle_s"]) * fps)
     duty = duty_factor(contact, window)
-    labels = merge_short(frame_labels(speed, duty, cfg), round(cfg["min_segment_s"] * fps))
+    gait = periodic_gait(contact, speed, fps, cfg)
+    labels = merge_short(frame_labels(speed, duty, cfg, gait), round(cfg["min_segment_s"] * fps))
     segments = [
         {
             "start": s,
@@ -115,8 +162,13 @@ def classify(
         for label, s, e in runs(labels)
     ]
     n = max(labels.size, 1)
-    shares = {NAMES[k]: float((labels == k).sum() / n) for k in range(3)}
+    shares = {NAMES[k]: float((labels == k).sum() / n) for k in range(len(NAMES))}
     top = max(shares, key=lambda k: shares[k])
-    motion_class = top if shares[top] >= cfg["dominant_share"] else "mixed"
+    if shares["other"] > cfg["max_other_share"]:
+        motion_class = "other"
+    elif shares[top] >= cfg["dominant_share"]:
+        motion_class = top
+    else:
+        motion_class = "mixed"
     cadence = 120.0 / cycle if cycle else None
     return GaitSummary(cycle, cadence, duty, labels, segments, motion_class, shares)

@@ -364,9 +364,28 @@ def per_subject_scale(rows: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def looks_like(outcome: ClipOutcome) -> str | None:
+    """The motion class curation would give the clip (stand, walk, run, mixed or other), from
+    its stored root trajectory and foot contacts: which clips of a source look like locomotion."""
+    if outcome.frames is None:
+        return None
+    from runlab.pipeline.curate.commands import raw_command, smooth_command
+    from runlab.pipeline.curate.config import load_curate_config
+    from runlab.pipeline.curate.gait import classify
+
+    cfg = load_curate_config()
+    f = outcome.frames
+    command, _ = smooth_command(
+        raw_command(f["root_pos"], f["root_quat"], outcome.fps), outcome.fps, cfg.command
+    )
+    speed = np.hypot(command[:, 0], command[:, 1])
+    return classify(speed, f["contact"], outcome.fps, cfg.classify).motion_class
+
+
 def _summary(source, store, version, found, up_to_date, stored, skipped, workers, backend,
              body_models, synthetic) -> dict[str, Any]:  # fmt: skip
     rows = [o.row for o in stored]
+    classes = {o.clip_id: looks_like(o) for o in stored if o.error is None}
     failed = [{"clip_id": o.clip_id, "error": o.error} for o in stored if o.error]
     return {
         "stage": "retarget",
@@ -392,6 +411,7 @@ def _summary(source, store, version, found, up_to_date, stored, skipped, workers
             {
                 "clip_id": r["clip_id"],
                 "frames": r.get("n_frames"),
+                "looks_like": classes.get(r["clip_id"]),
                 "scale_fit": r.get("scale_fit"),
                 **{k: round(v, 3) for k, v in (r.get("metrics") or {}).items()},
             }

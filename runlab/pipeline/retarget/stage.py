@@ -67,6 +67,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
             f"SMPL-H/SMPL-X body model ({folder}), not the licensed one"
         ]
     summary["config_hash"] = config.hash
+    summary["source_kind"] = "user" if opts.get("source") else "fixtures"
     summary["targets"] = check_targets(summary["aggregate"])
     return summary
 
@@ -78,7 +79,11 @@ def render(summary: dict[str, Any]):
         head.add_row(key, str(counts.get(key, 0)))
     head.add_row("body models", summary["body_models"])
     head.add_row("store", summary["store"])
-    checks = Table(title="quality targets (fixtures)")
+    user = summary.get("source_kind") == "user"
+    title = "quality targets (set on the fixtures; your data may differ)" if user else (
+        "quality targets (fixtures)"
+    )  # fmt: skip
+    checks = Table(title=title)
     for col in ("metric", "stat", "value", "limit", "ok"):
         checks.add_column(col)
     for c in summary.get("targets", []):
@@ -94,6 +99,21 @@ def render(summary: dict[str, Any]):
                          ("root", "thigh", "shank", "torso", "upper_arm")),
                          f"{fit['rms_residual_mm']:.1f}")  # fmt: skip
     parts: list[Any] = [head, checks, subjects]
+    looks = [(c["clip_id"], c.get("looks_like")) for c in summary.get("clips", [])]
+    if looks:
+        from collections import Counter
+
+        counts_by = Counter(k for _, k in looks if k)
+        moving = sum(n for k, n in counts_by.items() if k != "other")
+        listing = ", ".join(f"{k} {n}" for k, n in sorted(counts_by.items()))
+        parts.append(f"looks like locomotion: {moving} of {len(looks)} clips ({listing})")
+        others = [cid for cid, k in looks if k == "other"]
+        if others:
+            more = f" … and {len(others) - 8} more" if len(others) > 8 else ""
+            parts.append(
+                f"[yellow]not locomotion[/yellow] (curate rejects class other): "
+                f"{', '.join(others[:8])}{more}"
+            )
     for f in summary.get("failed", [])[:10]:
         parts.append(f"[red]failed[/red] {f['clip_id']}: {f['error']}")
     for f in summary.get("kept_good", [])[:10]:
