@@ -18,6 +18,16 @@ CONTACT_SOLE_HEIGHT = 0.025  # m: a foot counts as in contact below this (and in
 SKATE_FAST = 0.3  # m/s
 PENETRATION_DEPTH = -0.01  # m
 FEET_AND_PELVIS = ("pelvis", "left_ankle_roll_link", "right_ankle_roll_link")
+# Per-part errors reported next to the feet and pelvis (the summary's, not store columns): the
+# arms are where real mocap differs most from the fixtures' locomotion.
+BODY_PARTS = {
+    "torso": ("torso_link",),
+    "shoulders": ("left_shoulder_roll_link", "right_shoulder_roll_link"),
+    "elbows": ("left_elbow_link", "right_elbow_link"),
+    "wrists": ("left_wrist_yaw_link", "right_wrist_yaw_link"),
+    "knees": ("left_knee_link", "right_knee_link"),
+}
+AT_LIMIT_RAD = 0.02  # a joint this close to a limit is "on" it
 
 
 @cache
@@ -58,12 +68,17 @@ def keypoint_errors(
 ) -> dict[str, float]:
     dist = np.linalg.norm(_robot_body_positions(kin, g1, bodies) - targets, axis=-1) * 1000
     fp = [i for i, b in enumerate(bodies) if b in FEET_AND_PELVIS]
-    return {
+    out = {
         "keypoint_error_mm": float(dist.mean()),
         "keypoint_error_p95_mm": float(np.percentile(dist, 95)),
         "keypoint_error_feet_pelvis_mm": float(dist[:, fp].mean()),
         "keypoint_error_feet_pelvis_p95_mm": float(np.percentile(dist[:, fp], 95)),
     }
+    for part, names in BODY_PARTS.items():
+        cols = [i for i, b in enumerate(bodies) if b in names]
+        if cols:
+            out[f"keypoint_error_{part}_mm"] = float(dist[:, cols].mean())
+    return out
 
 
 def contact_slip_speed(kin: MotionKinematics, contact: np.ndarray) -> np.ndarray:
@@ -113,10 +128,17 @@ def joint_metrics(qpos: np.ndarray, fps: float, g1: G1) -> dict[str, float]:
         jerk_mean = float(np.abs(jerk).mean())
     else:
         jerk_mean = 0.0
+    speed = np.abs(np.gradient(q, 1.0 / fps, axis=0)) if q.shape[0] > 1 else np.zeros_like(q)
+    at_limit = (q < g1.lower + AT_LIMIT_RAD) | (q > g1.upper - AT_LIMIT_RAD)
+    shoulders = [i for i, n in enumerate(g1.joint_names) if "shoulder" in n]
     return {
         "joint_limit_violation_pct": float(outside.any(axis=1).mean() * 100),
         "joint_jump_rad": float(jump),
         "jerk_rad_s3": jerk_mean,
+        # summary-only: speed against the G1's velocity limits, time spent on a shoulder limit
+        "joint_speed_max_rad_s": float(speed.max()),
+        "joint_speed_over_limit_pct": float((speed > g1.velocity_limit).any(axis=1).mean() * 100),
+        "shoulder_at_limit_pct": float(at_limit[:, shoulders].any(axis=1).mean() * 100),
     }
 
 
