@@ -55,6 +55,9 @@ def test_train_and_eval_stages_end_to_end(tmp_path):
     report = (out / "report.md").read_text()
     assert "FD_frame floor" in report and "| cmg | baseline |" in report.replace("metric | ", "")
     metrics = json.loads((out / "metrics.json").read_text())
+    assert "## Command grid (fixed)" in report and "cells have training data" in report
+    cov = metrics["grid_coverage"]
+    assert cov["cells"] == len(cov["vx"]) * len(cov["vy"]) * len(cov["wz"])
     assert metrics["generators"]["cmg"]["seeds"] == [0, 1, 2]
     assert metrics["generators"]["cmg"]["per_seed"][0]["fd_frame"]["n"] > 0
     for png in result["plots"].values():

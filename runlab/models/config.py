@@ -155,6 +155,11 @@ class EvalConfig:
     horizons: tuple[int, ...] = (1, 10, 100)
     lrec_stride: int = 10
     lrec_min_segments: int = 5
+    # "fixed": the grid_* values below; "data": each axis over the central grid_coverage of the
+    # training commands (runlab/models/data_grid.py), so backward, lateral and turning commands
+    # are judged where the data has them
+    grid: str = "fixed"
+    grid_coverage: float = 0.98
     grid_vx: tuple[float, ...] = tuple(0.25 * i for i in range(11))
     grid_vy: tuple[float, ...] = (-0.3, 0.0, 0.3)
     grid_wz: tuple[float, ...] = (-0.5, 0.0, 0.5)
@@ -175,6 +180,11 @@ class EvalConfig:
     baseline_samples: int = 1
 
     def __post_init__(self) -> None:
+        if self.grid not in ("fixed", "data") or not 0 < self.grid_coverage <= 1:
+            raise ConfigError(
+                f"[eval] grid must be 'fixed' or 'data' (got {self.grid!r}) and grid_coverage "
+                f"in (0, 1] (got {self.grid_coverage})"
+            )
         # The drift windows are cut from the stability rollouts: outside them they are empty.
         for name in ("drift_early_s", "drift_late_s"):
             start, end = getattr(self, name)

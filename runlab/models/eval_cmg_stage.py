@@ -125,6 +125,11 @@ def run(ctx: StageContext) -> dict[str, Any]:
         command_lead_s=cfg.data.command_lead_s,
         split=config_split(cfg.data),
     )
+    from runlab.models.data_grid import cell_coverage, with_data_grid
+
+    train_commands = split.train.commands()
+    config_hash = cfg.hash  # of the config as given; the grid below is derived from the data
+    cfg = with_data_grid(cfg, train_commands)
     g1 = load_g1()
     ref = build_reference(split, cfg, g1)
     wanted = parse_seeds(opts.get("seeds"))
@@ -159,6 +164,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
         "overrides": list(opts.get("set") or []),
         "selection": selection_info(cfg),
         "feasibility": feasibility,
+        "grid_coverage": cell_coverage(train_commands, cfg.eval),
     }
     results["checks"] = checks(results)
     results["plots"] = write_plots(results, ramps, out / "plots")
@@ -173,7 +179,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                 "train_run": str(run_dir),
                 "store": info["store"],
                 "store_version": results["store_version"],
-                "config_hash": cfg.hash,
+                "config_hash": config_hash,
                 "overrides": results["overrides"],
                 "seconds": results["seconds"],
             },

@@ -191,6 +191,26 @@ def feasibility_section(per_seed: dict[str, Any]) -> list[str]:
     return lines
 
 
+def grid_section(cov: dict[str, Any] | None) -> list[str]:
+    """Which cells of the evaluation grid the training data covers."""
+    if not cov:
+        return []
+    rng = cov.get("data_range", {})
+    ranges = ", ".join(f"{k} [{lo:.2f}, {hi:.2f}]" for k, (lo, hi) in rng.items())
+    missing = cov["without_data"]
+    listing = "; ".join(f"({vx:g}, {vy:g}, {wz:g})" for vx, vy, wz in missing[:12])
+    more = f" and {len(missing) - 12} more" if len(missing) > 12 else ""
+    return [
+        "",
+        f"## Command grid ({cov['grid']})",
+        "",
+        f"vx {cov['vx']}, vy {cov['vy']}, ωz {cov['wz']}: {cov['cells_with_data']} of "
+        f"{cov['cells']} cells have training data (≥ 25 frames within half a grid step). "
+        f"Training commands span {ranges}.",
+        *([f"Cells without data: {listing}{more}."] if missing else []),
+    ]
+
+
 def markdown(results: dict[str, Any]) -> str:
     kinds = sorted(results["generators"], key=lambda k: (k != "cmg", k))
     lines = [
@@ -239,6 +259,9 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         f"Reference walk-run transition: {ref['transition_speed']:.2f} m/s (fixed-base "
         f"estimator), {ref['transition_speed_source']:.2f} m/s (source contacts).",
+    ]
+    lines += grid_section(results.get("grid_coverage"))
+    lines += [
         "",
         "## Checks",
         "",

@@ -33,6 +33,7 @@ from runlab.models.data import (
     Windows,
     make_windows,
 )
+from runlab.models.data_grid import with_data_grid
 from runlab.models.ema import WeightAverage
 from runlab.models.gait_speed import gait_speed
 from runlab.models.joint_range import z_bounds
@@ -290,7 +291,9 @@ class Trainer:
         # the lowest score (the validation loss, or validation FD_frame/floor with rank = "fd")
         self.best = (float("inf"), -1, float("inf"), float("inf"))
         self.stability = (
-            StabilityCheck.build(split.train, cfg, *self._joint_range_rad())
+            StabilityCheck.build(  # on the data's grid when [eval] grid = "data"
+                split.train, with_data_grid(cfg, split.train.commands()), *self._joint_range_rad()
+            )
             if tc.selection.seconds > 0
             else None
         )
