@@ -1,9 +1,13 @@
-"""Retarget throughput on the default fixtures, next to the solver's own per-iteration cost.
+"""Retarget throughput on locomotion and on the hard fixtures, against a limit measured in the run.
 
-Runs every fixture clip in this process (one core), then times bare mink solver iterations on the
-same model and tasks, so the report says how much of the per-frame cost is the QP itself.
+Retargets the default fixtures (locomotion) and the hard fixtures (raised arms, spins, jumps,
+crouches; written to a temporary folder) in this process, one core. The limit is not a constant:
+it is the frame rate if every output frame cost exactly one evaluation of what any solve needs
+(forward kinematics of the configuration plus every task's error and Jacobian), timed on the same
+model and tasks in the same run. Reports frames/s per core, solves per frame and the ratio to the
+limit per group.
 
-    python benchmarks/retarget.py [--data DIR] [--clips N] [--json out.json]
+    python benchmarks/retarget.py [--data DIR] [--clips N] [--hard-clips N] [--json out.json]
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +27,7 @@ import mink  # noqa: E402
 import numpy as np  # noqa: E402
 
 from runlab.paths import data_root, fixtures_dir  # noqa: E402
+from runlab.pipeline.fixtures.hard import generate_hard_fixtures  # noqa: E402
 from runlab.pipeline.retarget.batch import aggregate, discover  # noqa: E402
 from runlab.pipeline.retarget.clip import retarget_human  # noqa: E402
 from runlab.pipeline.retarget.clip_job import ClipJob, _human_skeleton, clip_id_for  # noqa: E402
@@ -30,9 +36,6 @@ from runlab.pipeline.retarget.ik import ClipIK  # noqa: E402
 from runlab.pipeline.retarget.stage import check_targets  # noqa: E402
 from runlab.pipeline.sources.body_model import resolve_body_model_folder  # noqa: E402
 from runlab.robot import load_g1  # noqa: E402
-
-LIMIT_FPS = 300.0
-GOAL_FPS = 1000.0
 
 
 def solver_iteration_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> float:
@@ -50,10 +53,54 @@ def solver_iteration_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> f
     return (time.perf_counter() - start) / repeats
 
 
+def evaluation_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> float:
+    """Seconds of the least work any solve does: FK of a configuration plus every task's error
+    and Jacobian (no QP). One of these per output frame is the limit the throughput is held to."""
+    tasks = [*ik.tasks, ik.posture]
+    start = time.perf_counter()
+    for i in range(repeats):
+        ik.configuration.update(qpos[i % len(qpos)])
+        for task in tasks:
+            task.compute_error(ik.configuration)
+            task.compute_jacobian(ik.configuration)
+    return (time.perf_counter() - start) / repeats
+
+
+def retarget_group(jobs, source: Path, config, g1, ik: ClipIK, models, synthetic) -> dict:
+    """Retarget ``jobs`` one after another; per-group throughput, solves and quality."""
+    rows: list[dict[str, Any]] = []
+    frames, wall = 0, 0.0
+    qpos = None
+    for path, kind in jobs:
+        job = ClipJob(path, clip_id_for(path, source), "", kind, config.raw, models, synthetic)
+        human = _human_skeleton(job, 50.0)
+        tic = time.perf_counter()
+        result = retarget_human(human, config, g1, ik)
+        wall += time.perf_counter() - tic
+        frames += result.motion.n_frames
+        rows.append({"status": "ok", "metrics": result.metrics, "clip": job.clip_id})
+        qpos = result.motion.qpos
+    agg = aggregate(rows)
+    solves = [r["metrics"]["ik_iterations_mean"] for r in rows]
+    return {
+        "clips": len(rows),
+        "frames": frames,
+        "throughput_frames_per_s_per_core": agg["throughput_frames_per_s_per_core"],
+        "wall_frames_per_s_incl_metrics": frames / wall,
+        "solves_per_frame": float(
+            np.average(solves, weights=[r["metrics"]["frames"] for r in rows])
+        ),
+        "solves_per_frame_worst_clip": float(max(solves)),
+        "aggregate": agg,
+        "last_qpos": qpos,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", help="data root holding fixtures/ (default ./data)")
-    parser.add_argument("--clips", type=int, default=0, help="only the first N clips")
+    parser.add_argument("--clips", type=int, default=0, help="only the first N locomotion clips")
+    parser.add_argument("--hard-clips", type=int, default=0, help="only the first N hard clips")
     parser.add_argument("--json", help="write the report here")
     args = parser.parse_args()
     root = data_root(args.data).resolve()
@@ -65,48 +112,55 @@ def main() -> int:
     config = load_retarget_config()
     g1 = load_g1()
     ik = ClipIK(config, g1)
-    rows: list[dict[str, Any]] = []
-    total_frames, wall = 0, 0.0
-    jobs = [j for j in discover(source).jobs if j[1] == "amass"]
+    loco_jobs = [j for j in discover(source).jobs if j[1] == "amass"]
     if args.clips:
-        jobs = jobs[: args.clips]
-    if not jobs:
+        loco_jobs = loco_jobs[: args.clips]
+    if not loco_jobs:
         print(f"no AMASS clips under {source}")
         return 2
-    last_qpos = None
-    for path, kind in jobs:
-        job = ClipJob(path, clip_id_for(path, source), "", kind, config.raw, models, synthetic)
-        human = _human_skeleton(job, 50.0)
-        tic = time.perf_counter()
-        result = retarget_human(human, config, g1, ik)
-        wall += time.perf_counter() - tic
-        total_frames += result.motion.n_frames
-        rows.append({"status": "ok", "metrics": result.metrics})
-        last_qpos = result.motion.qpos
-    agg = aggregate(rows)
-    assert last_qpos is not None  # there was a clip
-    per_iter = solver_iteration_cost(ik, last_qpos)
-    fps = agg["throughput_frames_per_s_per_core"]
-    iters = float(np.mean([r["metrics"]["ik_iterations_mean"] for r in rows]))
-    report = {
-        "clips": len(rows),
-        "frames": total_frames,
-        "throughput_frames_per_s_per_core": fps,
-        "ratio_to_limit_300": fps / LIMIT_FPS,
-        "ratio_to_goal_1000": fps / GOAL_FPS,
-        "wall_frames_per_s_incl_metrics": total_frames / wall,
+    groups: dict[str, dict] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        hard_src = Path(tmp) / "hard"
+        generate_hard_fixtures(hard_src / "RunlabSynthHard")
+        hard_jobs = discover(hard_src).jobs
+        if args.hard_clips:
+            hard_jobs = hard_jobs[: args.hard_clips]
+        groups["locomotion"] = retarget_group(loco_jobs, source, config, g1, ik, models, synthetic)
+        if hard_jobs:
+            groups["hard"] = retarget_group(hard_jobs, hard_src, config, g1, ik, models, synthetic)
+    qpos = groups["locomotion"].pop("last_qpos")
+    groups.get("hard", {}).pop("last_qpos", None)
+    per_eval = evaluation_cost(ik, qpos)
+    per_iter = solver_iteration_cost(ik, qpos)
+    limit_fps = 1.0 / per_eval
+    report: dict[str, Any] = {
+        "evaluation_ms": per_eval * 1000,
         "solver_iteration_ms": per_iter * 1000,
-        "iterations_per_frame": iters,
-        "solver_share_of_frame_time": per_iter * iters * fps,
-        "quality": {k: v for k, v in agg.items() if isinstance(v, dict)},
-        "targets": check_targets(agg),
+        "limit_frames_per_s": limit_fps,
+        "limit": "one FK + task errors and Jacobians per output frame, timed in this run",
+        "groups": {},
     }
-    print(f"clips {len(rows)}, frames {total_frames}")
-    print(f"throughput {fps:.0f} frames/s/core = {fps / LIMIT_FPS:.2f}x the 300 limit, "
-          f"{fps / GOAL_FPS:.2f}x the 1000 goal")  # fmt: skip
-    print(f"bare solver iteration {per_iter * 1000:.3f} ms x {iters:.2f} iterations/frame "
-          f"= {report['solver_share_of_frame_time'] * 100:.0f}% of frame time")  # fmt: skip
-    for t in report["targets"]:
+    print(f"limit: one evaluation (FK + {len(ik.tasks) + 1} task errors and Jacobians) = "
+          f"{per_eval * 1000:.3f} ms -> {limit_fps:.0f} frames/s/core; a full solve iteration "
+          f"(with the QP) {per_iter * 1000:.3f} ms")  # fmt: skip
+    print(f"{'group':<11} {'clips':>5} {'frames':>7} {'frames/s/core':>14} {'x limit':>8} "
+          f"{'solves/frame':>13} {'worst clip':>11}")  # fmt: skip
+    for name, g in groups.items():
+        fps = g["throughput_frames_per_s_per_core"]
+        g["ratio_to_limit"] = fps / limit_fps
+        g["solver_share_of_frame_time"] = per_iter * g["solves_per_frame"] * fps
+        solves, worst = g["solves_per_frame"], g["solves_per_frame_worst_clip"]
+        print(f"{name:<11} {g['clips']:>5} {g['frames']:>7} {fps:>14.0f} {fps / limit_fps:>8.3f} "
+              f"{solves:>13.2f} {worst:>11.2f}")  # fmt: skip
+        agg = g.pop("aggregate")
+        g["quality"] = {k: v for k, v in agg.items() if isinstance(v, dict)}
+        report["groups"][name] = g
+    targets = check_targets(
+        {**groups["locomotion"]["quality"], "throughput_frames_per_s_per_core":
+         groups["locomotion"]["throughput_frames_per_s_per_core"]}
+    )  # fmt: skip
+    report["targets_locomotion"] = targets
+    for t in targets:
         print(f"  {t['metric']:<36} {t['stat']:<5} {t['value']!s:<22} limit {t['limit']}  "
               f"{'ok' if t['ok'] else 'MISS'}")  # fmt: skip
     if args.json:

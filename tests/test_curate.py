@@ -20,7 +20,7 @@ from runlab.datasets.store import ClipStore
 from runlab.datasets.synthetic import BODY_ROLES, failed_row, synthetic_batch, synthetic_clip
 from runlab.pipeline.curate.commands import raw_command, smooth_command
 from runlab.pipeline.curate.config import load_curate_config
-from runlab.pipeline.curate.gait import STAND, WALK, classify, merge_short
+from runlab.pipeline.curate.gait import OTHER, STAND, WALK, Posture, classify, merge_short
 from runlab.pipeline.curate.mirror import body_permutation, mirror_columns
 from runlab.pipeline.curate.reject import reject_reasons
 from runlab.pipeline.curate.run import plan_curation, run_curate
@@ -140,6 +140,39 @@ def test_only_periodic_alternating_steps_make_walking_or_running():
     row = {"status": "ok", "motion_class": "other", "duration": 10.0, "speed_max": 0.4}
     reasons = reject_reasons(row, CFG)
     assert any("motion_class: other" in r for r in reasons)
+
+
+def _standing_posture(n: int, g1, height=None, arm=None) -> Posture:
+    q = np.tile(g1.default_qpos()[7:], (n, 1))
+    if arm is not None:
+        q[:, g1.joint_index("left_shoulder_pitch_joint")] += arm
+    root = np.zeros((n, 3))
+    root[:, 2] = 0.79 if height is None else height
+    return Posture.of(root, q, g1)
+
+
+def test_standing_is_standing_still_not_crouching_reaching_or_dancing():
+    g1 = load_g1()
+    n = 500  # 10 s at 50 Hz, both feet down, no speed
+    t = np.arange(n) / 50.0
+    speed, contact = np.zeros(n), np.ones((n, 2))
+    still = classify(speed, contact, 50.0, CFG.classify, _standing_posture(n, g1))
+    squat = 0.79 - 0.25 * np.clip(np.sin(np.pi * (t - 2) / 6), 0, None) * (t > 2) * (t < 8)
+    cases = {
+        "squats": _standing_posture(n, g1, height=squat),
+        "reach": _standing_posture(n, g1, arm=-1.6 * ((t > 2) & (t < 9))),  # arm up and held
+        "dance": _standing_posture(
+            n, g1, arm=0.7 * np.sin(2 * np.pi * 1.2 * t) * ((t > 2) & (t < 8))
+        ),
+    }
+    assert still.motion_class == "stand" and still.shares["stand"] == 1.0
+    for name, posture in cases.items():
+        got = classify(speed, contact, 50.0, CFG.classify, posture)
+        assert got.motion_class == "other", (name, got.shares)
+        assert (got.labels == OTHER).any() and (got.labels == STAND).any(), name
+    # A small, slow arm movement while standing stays standing.
+    small = _standing_posture(n, g1, arm=0.2 * np.sin(2 * np.pi * 0.2 * t))
+    assert classify(speed, contact, 50.0, CFG.classify, small).motion_class == "stand"
 
 
 def test_short_segments_merge_into_their_neighbour():

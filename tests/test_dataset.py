@@ -54,8 +54,10 @@ def test_read_arrays_matches_the_frames_table(store):
     assert arrays.columns["joint_pos"].shape == (arrays.n_frames, 29)
     assert arrays.columns["joint_pos"].dtype == np.float32
     assert arrays.names["joint_pos"] == JOINTS and arrays.names["command"] == ["vx", "vy", "wz"]
-    i = arrays.clip_ids.index("S1/clip01")
-    table = store.frames(1, clip_ids=["S1/clip01"]).sort_by("frame")
+    # Clips shorter than three steps are class "other" and rejected: take an accepted one.
+    clip = next(c for c in arrays.clip_ids if not c.endswith("mirror"))
+    i = arrays.clip_ids.index(clip)
+    table = store.frames(1, clip_ids=[clip]).sort_by("frame")
     expected = np.stack(table["joint_pos"].to_numpy(zero_copy_only=False))
     np.testing.assert_array_equal(arrays.clip(i)["joint_pos"], expected)
     assert arrays.clips["clip_id"].to_pylist() == arrays.clip_ids

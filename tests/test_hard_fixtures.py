@@ -1,5 +1,5 @@
-"""The hard fixtures (raised arms, reaching, dance arms, spins) through retargeting and the
-locomotion classes: what real mocap holds beyond walking and running."""
+"""The hard fixtures (raised arms, reaching, dance arms, spins, jumps, crouches) through
+retargeting and the locomotion classes: what real mocap holds beyond walking and running."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ from runlab.robot import load_g1
 def hard(tmp_path_factory, small_data) -> tuple[dict, ClipStore]:
     root = tmp_path_factory.mktemp("hard")
     clips = generate_hard_fixtures(root / "src" / "RunlabSynthHard")
-    assert {c.name for c in clips} >= {"arms_overhead_walk", "dance_arms_stand", "spin_in_place"}
+    assert {c.name for c in clips} >= {"arms_overhead_walk", "dance_arms_stand", "spin_in_place",
+                                       "jump_in_place", "crouch_stand"}  # fmt: skip
     summary = run_retarget(root / "src", root / "store", load_retarget_config(),
                            small_data / "body_models", True, progress=False)  # fmt: skip
     return summary, ClipStore(root / "store")
@@ -34,6 +35,29 @@ def test_hard_clips_are_amass_files_with_the_motion_they_name(tmp_path):
     hanging = Rotation.from_rotvec(rot[0, 16])
     raised = Rotation.from_rotvec(rot[int(4.5 * motion.fps), 16])
     assert (hanging.inv() * raised).magnitude() > np.deg2rad(120)
+
+
+def test_jumps_leave_the_floor_and_crouches_bend_the_knees(tmp_path, hard):
+    by_name = {c.name: c for c in generate_hard_fixtures(tmp_path)}
+    jump = read_amass(by_name["jump_in_place"].path)
+    crouch = read_amass(by_name["crouch_stand"].path)
+    assert jump.trans[:, 2].max() - np.median(jump.trans[:, 2]) > 0.15  # the 0.2 m jump
+    assert crouch.trans[0, 2] - crouch.trans[:, 2].min() > 0.25  # the 0.3 m squat from standing
+    summary, store = hard
+    (jump_id,) = [c["clip_id"] for c in summary["clips"] if c["clip_id"].endswith("jump_in_place")]
+    frames = store.frames(columns=["clip_id", "contact"]).to_pydict()
+    contact = np.array([c for i, c in zip(frames["clip_id"], frames["contact"], strict=True)
+                        if i == jump_id])  # fmt: skip
+    airborne = ~contact.astype(bool).any(axis=1)
+    assert 0.4 * 50 <= airborne.sum() <= 1.0 * 50  # two flights, 0.31 s and 0.40 s
+
+
+def test_skate_has_two_definitions_and_a_pivot_moves_the_ankle_more(hard):
+    summary, _ = hard
+    for clip in summary["clips"]:
+        assert clip["ankle_skate_cm_s"] >= 0.0 and clip["foot_skate_cm_s"] >= 0.0
+    (spin,) = [c for c in summary["clips"] if c["clip_id"].endswith("spin_in_place")]
+    assert spin["ankle_skate_cm_s"] > spin["foot_skate_cm_s"]
 
 
 def test_hard_clips_retarget_onto_the_floor_within_the_g1_speed_limits(hard):
@@ -57,6 +81,8 @@ def test_hard_clips_retarget_onto_the_floor_within_the_g1_speed_limits(hard):
 def test_no_hard_clip_without_periodic_gait_is_called_walking_or_running(hard):
     summary, _ = hard
     looks = {c["clip_id"].rsplit("/", 1)[-1]: c["looks_like"] for c in summary["clips"]}
-    assert looks["arms_overhead_walk"] == "walk"
-    for name in ("reach_up_stand", "dance_arms_stand", "spin_in_place", "arms_overhead_turn"):
-        assert looks[name] not in ("walk", "run"), (name, looks[name])
+    assert looks["arms_overhead_walk"] == "walk"  # walking with raised arms is still walking
+    assert looks["spin_in_place"] not in ("walk", "run")  # stepping on the spot: stand + walk
+    for name in ("reach_up_stand", "dance_arms_stand", "arms_overhead_turn", "jump_in_place",
+                 "crouch_stand"):  # fmt: skip
+        assert looks[name] == "other", (name, looks[name])

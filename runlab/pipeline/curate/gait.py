@@ -9,7 +9,10 @@ a bout of periodic gait: touchdowns that alternate left and right at step interv
 cadence band and close to their neighbours', with a step length (speed × step time) a leg can
 make. Dance, jumps (both feet landing together), pivots on one foot and standing manipulation
 have no such bouts: their frames are "other", and a clip with more than ``max_other_share`` of
-them is class "other" (rejected by default, with the share in the reason).
+them is class "other" (rejected by default, with the share in the reason). Standing is standing
+still: slow frames in which the pelvis is crouched below the clip's standing height or the upper
+body moves (reaching, dancing arms) are "other" too, and a clip whose "other" frames outweigh its
+walking and running is "other" rather than "mixed".
 """
 
 from __future__ import annotations
@@ -89,16 +92,68 @@ def periodic_gait(
     return out
 
 
-def frame_labels(
-    speed: np.ndarray, duty: np.ndarray, cfg: dict[str, Any], gait: np.ndarray | None = None
+UPPER_BODY = ("waist", "shoulder", "elbow", "wrist")
+ARM_RAISE = ("shoulder_pitch", "shoulder_roll")
+
+
+@dataclass(frozen=True)
+class Posture:
+    """What tells standing still from other slow motion: pelvis height, upper-body joints and
+    how far the arms are raised from the robot's default pose."""
+
+    root_height: np.ndarray  # (T,)
+    upper_joints: np.ndarray  # (T, J) waist and arm joint angles
+    arm_raise: np.ndarray  # (T,) largest shoulder pitch/roll departure from the default pose, rad
+
+    @classmethod
+    def of(cls, root_pos: np.ndarray, joint_pos: np.ndarray, g1) -> Posture:
+        names = g1.joint_names
+        q = np.asarray(joint_pos)
+        upper = [i for i, n in enumerate(names) if any(k in n for k in UPPER_BODY)]
+        arms = [i for i, n in enumerate(names) if any(k in n for k in ARM_RAISE)]
+        rest = g1.default_qpos()[7:][arms]
+        raise_ = np.abs(q[:, arms] - rest).max(axis=1)
+        return cls(np.asarray(root_pos)[:, 2], q[:, upper], raise_)
+
+
+def busy_standing(
+    stand: np.ndarray, posture: Posture, fps: float, cfg: dict[str, Any]
 ) -> np.ndarray:
-    """STAND when slow with both feet mostly down; else WALK or RUN (by duty factor) inside
-    periodic gait, OTHER outside it (``gait`` None: every frame counts as gait)."""
+    """(T,) True on standing frames that are not standing still: the pelvis more than
+    ``max_stand_drop_m`` below the clip's standing height (the 80th percentile over its standing
+    frames), the waist and arms moving faster than ``max_stand_upper_speed`` (RMS over the
+    joints, averaged over ``upper_speed_window_s``), or an arm raised more than
+    ``max_stand_arm_raise_rad`` from the default pose (reaching, arms overhead)."""
+    if not stand.any():
+        return np.zeros_like(stand)
+    tall = float(np.percentile(posture.root_height[stand], 80))
+    crouched = posture.root_height < tall - cfg["max_stand_drop_m"]
+    joints = posture.upper_joints
+    vel = np.gradient(joints, 1.0 / fps, axis=0) if len(stand) > 1 else np.zeros_like(joints)
+    window = max(1, round(cfg["upper_speed_window_s"] * fps))
+    rms = np.sqrt(uniform_filter1d(np.mean(vel**2, axis=1), window, mode="nearest"))
+    raised = posture.arm_raise > cfg["max_stand_arm_raise_rad"]
+    return stand & (crouched | (rms > cfg["max_stand_upper_speed"]) | raised)
+
+
+def frame_labels(
+    speed: np.ndarray,
+    duty: np.ndarray,
+    cfg: dict[str, Any],
+    gait: np.ndarray | None = None,
+    busy: np.ndarray | None = None,
+) -> np.ndarray:
+    """STAND when slow with both feet mostly down (and not ``busy``: see :func:`busy_standing`);
+    else WALK or RUN (by duty factor) inside periodic gait, OTHER outside it (``gait`` None: every
+    frame counts as gait)."""
     labels = np.full(speed.shape, WALK, dtype=np.int8)
     labels[duty < cfg["run_max_duty"]] = RUN
     if gait is not None:
         labels[~gait] = OTHER
-    labels[(speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])] = STAND
+    stand = (speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])
+    labels[stand] = STAND
+    if busy is not None:
+        labels[busy] = OTHER
     return labels
 
 
@@ -143,14 +198,24 @@ def merge_short(labels: np.ndarray, min_frames: int) -> np.ndarray:
 
 
 def classify(
-    speed: np.ndarray, contact: np.ndarray, fps: float, cfg: dict[str, Any]
+    speed: np.ndarray,
+    contact: np.ndarray,
+    fps: float,
+    cfg: dict[str, Any],
+    posture: Posture | None = None,
 ) -> GaitSummary:
-    """Classes of one clip from its smoothed speed (T,) and foot contact (T, 2)."""
+    """Classes of one clip from its smoothed speed (T,) and foot contact (T, 2); with ``posture``,
+    crouching and upper-body motion while standing are "other"."""
     cycle = gait_cycle(contact, fps, cfg["min_cycle_s"], cfg["max_cycle_s"])
     window = round((cycle or cfg["default_cycle_s"]) * fps)
     duty = duty_factor(contact, window)
     gait = periodic_gait(contact, speed, fps, cfg)
-    labels = merge_short(frame_labels(speed, duty, cfg, gait), round(cfg["min_segment_s"] * fps))
+    busy = None
+    if posture is not None:
+        stand = (speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])
+        busy = busy_standing(stand, posture, fps, cfg)
+    labels = frame_labels(speed, duty, cfg, gait, busy)
+    labels = merge_short(labels, round(cfg["min_segment_s"] * fps))
     segments = [
         {
             "start": s,
@@ -168,6 +233,8 @@ def classify(
         motion_class = "other"
     elif shares[top] >= cfg["dominant_share"]:
         motion_class = top
+    elif shares["other"] > shares["walk"] + shares["run"]:
+        motion_class = "other"  # standing with jumps, crouches or arm work: not locomotion
     else:
         motion_class = "mixed"
     cadence = 120.0 / cycle if cycle else None

@@ -24,7 +24,7 @@ from runlab.datasets.store import ClipStore, StoreError
 from runlab.pipeline.curate.commands import raw_command, smooth_command
 from runlab.pipeline.curate.config import CurateConfig
 from runlab.pipeline.curate.feasibility import feasibility_reason
-from runlab.pipeline.curate.gait import classify
+from runlab.pipeline.curate.gait import Posture, classify
 from runlab.pipeline.curate.mirror import body_permutation, mirror_columns, mirror_row
 from runlab.pipeline.curate.reject import reject_reasons
 from runlab.robot import G1, load_g1
@@ -98,7 +98,8 @@ def curate_clip(
         raw_command(cols["root_pos"], cols["root_quat"], fps), fps, config.command
     )
     speed = np.hypot(command[:, 0], command[:, 1])
-    gait = classify(speed, cols["contact"], fps, config.classify)
+    posture = Posture.of(cols["root_pos"], cols["joint_pos"], g1)
+    gait = classify(speed, cols["contact"], fps, config.classify, posture)
     new = _finish(
         {
             **row,

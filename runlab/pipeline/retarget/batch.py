@@ -371,7 +371,8 @@ def looks_like(outcome: ClipOutcome) -> str | None:
         return None
     from runlab.pipeline.curate.commands import raw_command, smooth_command
     from runlab.pipeline.curate.config import load_curate_config
-    from runlab.pipeline.curate.gait import classify
+    from runlab.pipeline.curate.gait import Posture, classify
+    from runlab.robot import load_g1
 
     cfg = load_curate_config()
     f = outcome.frames
@@ -379,7 +380,8 @@ def looks_like(outcome: ClipOutcome) -> str | None:
         raw_command(f["root_pos"], f["root_quat"], outcome.fps), outcome.fps, cfg.command
     )
     speed = np.hypot(command[:, 0], command[:, 1])
-    return classify(speed, f["contact"], outcome.fps, cfg.classify).motion_class
+    posture = Posture.of(f["root_pos"], f["joint_pos"], load_g1())
+    return classify(speed, f["contact"], outcome.fps, cfg.classify, posture).motion_class
 
 
 def _summary(source, store, version, found, up_to_date, stored, skipped, workers, backend,

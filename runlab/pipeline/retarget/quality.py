@@ -99,9 +99,22 @@ def contact_slip_speed(kin: MotionKinematics, contact: np.ndarray) -> np.ndarray
     return speed[both]
 
 
+def ankle_slip_speed(kin: MotionKinematics, contact: np.ndarray) -> np.ndarray:
+    """Horizontal speed of the ankle (foot body origin) over intervals wholly in contact.
+
+    The second definition of skate, next to ``contact_slip_speed``: a pivot on a pinned sole
+    moves the ankle but not the contact point, a sole sliding flat moves both, so reporting the two
+    tells a turn from a slide and never hides one.
+    """
+    step = np.diff(kin.foot_pos[..., :2], axis=0)  # (T-1, 2, 2)
+    speed = np.linalg.norm(step, axis=-1) * kin.fps
+    return speed[contact[1:] & contact[:-1]]
+
+
 def foot_metrics(kin: MotionKinematics, human_contact: np.ndarray) -> dict[str, float]:
     contact = (kin.sole_height < CONTACT_SOLE_HEIGHT) & human_contact
     in_contact = contact_slip_speed(kin, contact)
+    ankle = ankle_slip_speed(kin, contact)
     lowest = kin.sole_height.min(axis=1)
     src = human_contact.any(axis=1)
     lowest_in_contact = np.where(human_contact, kin.sole_height, np.inf).min(axis=1)[src]
@@ -110,6 +123,7 @@ def foot_metrics(kin: MotionKinematics, human_contact: np.ndarray) -> dict[str, 
         "foot_skate_fast_pct": float((in_contact > SKATE_FAST).mean() * 100)
         if in_contact.size
         else 0.0,
+        "ankle_skate_cm_s": float(ankle.mean() * 100) if ankle.size else 0.0,
         "contact_frames": int(contact.sum()),
         "penetration_pct": float((lowest < PENETRATION_DEPTH).mean() * 100),
         "penetration_deepest_mm": float(max(0.0, -lowest.min()) * 1000),

@@ -72,6 +72,35 @@ def run(ctx: StageContext) -> dict[str, Any]:
     return summary
 
 
+# Per-clip columns of the summary: (metric, header, format). Skate has two definitions: the
+# contact point (a pivot on a pinned sole is not sliding) and the ankle (every slide shows).
+CLIP_COLUMNS = (
+    ("keypoint_error_feet_pelvis_mm", "feet+pelvis mm", "{:.0f}"),
+    ("keypoint_error_elbows_mm", "elbows mm", "{:.0f}"),
+    ("keypoint_error_wrists_mm", "wrists mm", "{:.0f}"),
+    ("foot_skate_cm_s", "skate contact cm/s", "{:.1f}"),
+    ("ankle_skate_cm_s", "skate ankle cm/s", "{:.1f}"),
+    ("shoulder_at_limit_pct", "shoulder on limit %", "{:.0f}"),
+    ("joint_speed_max_rad_s", "max joint rad/s", "{:.1f}"),
+)
+MAX_CLIP_ROWS = 12
+
+
+def per_clip_table(clips: list[dict[str, Any]]) -> Table:
+    """One row per clip, the worst arms first (elbow error), at most ``MAX_CLIP_ROWS`` rows."""
+    ranked = sorted(clips, key=lambda c: -float(c.get("keypoint_error_elbows_mm") or 0.0))
+    shown = ranked[:MAX_CLIP_ROWS]
+    more = f", the {len(shown)} with the largest elbow error" if len(ranked) > len(shown) else ""
+    table = Table(title=f"per clip ({len(ranked)} clips{more}; all in the summary JSON)")
+    for col in ("clip", "looks like", *(h for _, h, _ in CLIP_COLUMNS)):
+        table.add_column(col)
+    for c in shown:
+        cells = [fmt.format(c[m]) if c.get(m) is not None else "-" for m, _, fmt in CLIP_COLUMNS]
+        table.add_row(str(c["clip_id"]).rsplit("/", 1)[-1], str(c.get("looks_like") or "-"),
+                      *cells)  # fmt: skip
+    return table
+
+
 def render(summary: dict[str, Any]):
     counts = summary["counts"]
     head = Table(title=f"retarget → store version {summary['store_version']}", show_header=False)
@@ -99,6 +128,8 @@ def render(summary: dict[str, Any]):
                          ("root", "thigh", "shank", "torso", "upper_arm")),
                          f"{fit['rms_residual_mm']:.1f}")  # fmt: skip
     parts: list[Any] = [head, checks, subjects]
+    if summary.get("clips"):
+        parts.append(per_clip_table(summary["clips"]))
     looks = [(c["clip_id"], c.get("looks_like")) for c in summary.get("clips", [])]
     if looks:
         from collections import Counter
