@@ -116,10 +116,12 @@ def main() -> int:
     for r in runs[1:]:
         p = project(runs[0], r, nodes)
         report[f"projection_{r['backend']}"] = p
-        cluster = ", ".join(f"{n} x 16 cores {h:.1f} h" for n, h in p["hours_per_cluster"].items())
+        cluster = ", ".join(
+            f"{n} x 16 cores {h * 60:.0f} min" for n, h in p["hours_per_cluster"].items()
+        )
         print(f"AMASS ({AMASS_HOURS:.0f} h of motion) with {r['backend']}: end-to-end "
               f"efficiency {p['end_to_end_efficiency']:.2f} at {r['workers']} workers, busy core "
-              f"{p['busy_core_vs_single']:.2f}x a lone one; one core {p['hours_one_core']:.0f} h; "
+              f"{p['busy_core_vs_single']:.2f}x a lone one; one core {p['hours_one_core']:.1f} h; "
               f"{cluster}")  # fmt: skip
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2) + "\n")

@@ -76,6 +76,10 @@ def test_hard_clips_retarget_onto_the_floor_within_the_g1_speed_limits(hard):
         for part in ("elbows", "wrists", "shoulders", "torso", "knees"):  # reported per clip
             assert np.isfinite(clip[f"keypoint_error_{part}_mm"])
         assert 0.0 <= clip["shoulder_at_limit_pct"] <= 100.0
+        # the continuity check says where the IK's frame-to-frame limit engaged (or -1: never)
+        engaged = clip["continuity_limited_pct"] > 0
+        assert (clip["continuity_first_s"] >= 0) == engaged
+        assert clip["joint_jump_rad"] <= 0.28 + 1e-6  # [ik] frame_step_max_rad
 
 
 def test_no_hard_clip_without_periodic_gait_is_called_walking_or_running(hard):
@@ -86,3 +90,30 @@ def test_no_hard_clip_without_periodic_gait_is_called_walking_or_running(hard):
     for name in ("reach_up_stand", "dance_arms_stand", "arms_overhead_turn", "jump_in_place",
                  "crouch_stand"):  # fmt: skip
         assert looks[name] == "other", (name, looks[name])
+
+
+def test_the_frame_step_limit_bounds_the_change_from_the_previous_frame_not_each_step():
+    import mink
+
+    from runlab.pipeline.retarget.ik_limits import FrameStepLimit
+
+    g1 = load_g1()
+    model = g1.mj_model
+    q0 = g1.default_qpos()
+    limit = FrameStepLimit(model, np.full(29, 10.0), 1 / 50.0)  # 0.2 rad per frame
+    config = mink.Configuration(model)
+    config.update(q0)
+    assert limit.compute_qp_inequalities(config, 0.02).G is None  # no previous frame: free
+    limit.set_previous(q0)
+    j = g1.joint_index("left_knee_joint")
+    q = q0.copy()
+    q[7 + j] += 0.15  # earlier solver steps of this frame already moved the knee 0.15 rad
+    config.update(q)
+    c = limit.compute_qp_inequalities(config, 0.02)
+    dq = np.zeros(model.nv)
+    dq[6 + j] = 0.06  # one more step of 0.06 would exceed 0.2 in total
+    assert (c.G @ dq > c.h).any()
+    dq[6 + j] = 0.04
+    assert (c.G @ dq <= c.h + 1e-12).all()
+    q[7 + j] += 1.0  # a warm start far outside the band is pulled back into it
+    assert limit.band(q)[7 + j] == pytest.approx(q0[7 + j] + 0.2)

@@ -72,6 +72,10 @@ def retarget_human(
         "ik_iteration_ms": float(result.iteration_seconds * 1000),
         "ground_offset_m": float(targets.ground_offset),
     }
+    if result.step_limited is not None:  # the continuity check: where the frame limit engaged
+        limited = result.step_limited
+        metrics["continuity_limited_pct"] = float(limited.mean() * 100)
+        metrics["continuity_first_s"] = float(np.argmax(limited) / fps) if limited.any() else -1.0
     motion = RobotMotion(
         source=human.source,
         source_format=human.source_format,

@@ -18,7 +18,11 @@ from scipy.spatial.transform import Rotation
 
 from runlab.config import ConfigError
 from runlab.pipeline.retarget.config import RetargetConfig
-from runlab.pipeline.retarget.ik_limits import FloorLimit, StepCollisionAvoidanceLimit
+from runlab.pipeline.retarget.ik_limits import (
+    FloorLimit,
+    FrameStepLimit,
+    StepCollisionAvoidanceLimit,
+)
 from runlab.pipeline.retarget.support import convex_hull, nearest_inside, shrink
 from runlab.pipeline.retarget.targets import IKTargets
 from runlab.robot import G1, match_joints, resolve_model_path
@@ -35,6 +39,8 @@ class IKResult:
     converged: np.ndarray  # (T,) bool
     solve_seconds: float
     iteration_seconds: float  # mean wall time of one solver iteration
+    # (T,) bool: the continuity limit held a joint at its largest change from the previous frame
+    step_limited: np.ndarray | None = None
 
 
 def _geom_names(model: mujoco.MjModel, names: list[str]) -> list[str]:
@@ -149,6 +155,12 @@ class ClipIK:
         poses = np.concatenate([quats.reshape(n, k, 4), targets.position], axis=-1)
         dt = 1.0 / fps
         tasks = [*self.tasks, self.posture]
+        # The continuity limit: a joint's change between stored frames, whatever the iterations.
+        frame_speed = np.minimum(
+            self.g1.velocity_limit * cfg["frame_velocity_scale"], cfg["frame_step_max_rad"] / dt
+        )
+        step = FrameStepLimit(self.model, frame_speed, dt)
+        limits = [*self.limits, step]
         self.configuration.update(self._initial_qpos(targets))
         qpos = np.empty((n, self.model.nq))
         velocity = np.zeros(self.model.nv)
@@ -168,16 +180,19 @@ class ClipIK:
                 # Warm start: the previous solution moved on by the previous frame's velocity.
                 q_guess = self.configuration.integrate(velocity, dt)
                 q_guess[7:] = np.clip(q_guess[7:], self.g1.lower, self.g1.upper)
-                self.configuration.update(q_guess)
+                self.configuration.update(step.band(q_guess))
                 if self._too_close():  # never start a frame inside the collision margin
                     self.configuration.update(qpos[t - 1])
+            step.set_previous(qpos[t - 1] if t > 0 else None)
+            if t > 0:
+                self.configuration.update(step.band(self.configuration.q))
             budget = cfg["max_iterations"] * (5 if t == 0 else 1)
             for it in range(budget):
                 tic = time.perf_counter()
                 frame_tasks = [*tasks, self.com] if self._com_target(targets.contacts[t]) else tasks
                 try:
                     v = mink.solve_ik(self.configuration, frame_tasks, dt, cfg["solver"],
-                                      damping=cfg["damping"], limits=self.limits)  # fmt: skip
+                                      damping=cfg["damping"], limits=limits)  # fmt: skip
                 except mink.NoSolutionFound as exc:
                     raise IKDivergedError(f"frame {t}: QP infeasible ({exc})") from exc
                 self.configuration.integrate_inplace(v, dt)
@@ -192,7 +207,10 @@ class ClipIK:
         solve = time.perf_counter() - start
         if not np.all(np.isfinite(qpos)):
             raise IKDivergedError("non-finite joint angles")
-        return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1))
+        moved = np.abs(np.diff(qpos[:, step.qpos_index], axis=0))
+        limited = np.concatenate([[False], (moved >= 0.99 * step.max_step).any(axis=1)])
+        return IKResult(qpos, iterations, converged, solve, iter_time / max(iterations.sum(), 1),
+                        limited)  # fmt: skip
 
 
 def check_ik_config(config: RetargetConfig, g1: G1 | None = None) -> None:

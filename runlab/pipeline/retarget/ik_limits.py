@@ -52,3 +52,46 @@ class FloorLimit(Limit):
             g[row] = -self._jacp[2]
             h[row] = world[2] - self.height
         return Constraint(G=g, h=h)
+
+
+class FrameStepLimit(Limit):
+    """Each joint's change from the previous output frame within ``velocity * frame_dt``.
+
+    mink's ``VelocityLimit`` bounds one solver iteration's step, and a frame may take several
+    iterations (and a warm start), so on its own it lets a joint move several times its velocity
+    limit between two stored frames: the jump of an IK branch flip. This limit bounds the sum:
+    ``|q + Δq - q_prev| <= v_max * frame_dt`` per hinge joint, with ``q_prev`` set once per frame
+    (``set_previous``; ``None`` before the first frame leaves the step free).
+    """
+
+    def __init__(self, model: mujoco.MjModel, max_velocity: np.ndarray, frame_dt: float):
+        self.model = model
+        self.max_step = np.asarray(max_velocity, dtype=np.float64) * frame_dt
+        nv, n = model.nv, len(self.max_step)
+        self.dofs = np.arange(nv - n, nv)  # the hinge joints follow the floating base's 6 DOFs
+        self.qpos_index = np.arange(model.nq - n, model.nq)
+        self.previous: np.ndarray | None = None
+        eye = np.zeros((n, nv))
+        eye[np.arange(n), self.dofs] = 1.0
+        self._g = np.vstack([eye, -eye])
+
+    def set_previous(self, qpos: np.ndarray | None) -> None:
+        self.previous = None if qpos is None else np.asarray(qpos)[self.qpos_index].copy()
+
+    def band(self, qpos: np.ndarray) -> np.ndarray:
+        """``qpos`` with its joints moved into the allowed band around the previous frame."""
+        if self.previous is None:
+            return qpos
+        out = np.array(qpos, dtype=np.float64)
+        lo, hi = self.previous - self.max_step, self.previous + self.max_step
+        out[self.qpos_index] = np.clip(out[self.qpos_index], lo, hi)
+        return out
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+        del dt
+        if self.previous is None:
+            return Constraint()
+        moved = configuration.q[self.qpos_index] - self.previous
+        return Constraint(
+            G=self._g, h=np.concatenate([self.max_step - moved, self.max_step + moved])
+        )

@@ -82,6 +82,7 @@ CLIP_COLUMNS = (
     ("ankle_skate_cm_s", "skate ankle cm/s", "{:.1f}"),
     ("shoulder_at_limit_pct", "shoulder on limit %", "{:.0f}"),
     ("joint_speed_max_rad_s", "max joint rad/s", "{:.1f}"),
+    ("continuity_limited_pct", "step-limited %", "{:.1f}"),
 )
 MAX_CLIP_ROWS = 12
 
