@@ -39,6 +39,7 @@ from runlab.datasets.stats import (
     version_rows,
 )
 from runlab.datasets.store import ClipStore, StoreVersion, git_commit, git_dirty
+from runlab.datasets.upgrade import upgrade_clips_schema
 from runlab.datasets.validate import check_frames, conform, frame_widths
 
 
@@ -282,6 +283,7 @@ def commit_version(
     batches = [new_frames] if isinstance(new_frames, pa.Table) else new_frames
     store.root.mkdir(parents=True, exist_ok=True)
     with store.lock():
+        upgrade_clips_schema(store)  # a store from an older runlab gains the new columns first
         job = _Commit(store, metadata)
         committed: set[str] = set()
         try:

@@ -207,6 +207,24 @@ def commit(
     )
 
 
+def add_columns(
+    uri: str | Path, fields: list[pa.Field], metadata: Mapping[str, Any], policy: RetryPolicy
+) -> int:
+    """Add nullable ``fields`` to an existing table in a commit of its own, carrying
+    ``metadata``; files written before it read the new columns as null. Returns its version."""
+    from deltalake.schema import Field
+
+    not_null = [f.name for f in fields if not f.nullable]
+    if not_null:
+        raise ValueError(f"{uri}: columns {not_null} are not nullable; old rows cannot hold them")
+    table = DeltaTable(str(uri))
+    table.alter.add_columns(
+        [Field.from_arrow(f) for f in fields],
+        commit_properties=_properties(metadata, policy.commit_attempts),
+    )
+    return DeltaTable(str(uri)).version()
+
+
 def _find_commit(uri: str, commit_id: str, before: int | None) -> int:
     """The version holding our commit (the latest one, unless a writer without the store lock
     committed right after us)."""

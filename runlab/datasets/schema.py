@@ -108,6 +108,15 @@ QUALITY_METRICS: tuple[str, ...] = (
     "throughput_fps",
     "ik_iterations_mean",
     "ik_converged_pct",
+    # Added later: a store written before them gains them as null columns (datasets/upgrade.py).
+    "keypoint_error_elbows_mm",
+    "keypoint_error_wrists_mm",
+    "ankle_skate_cm_s",
+    "shoulder_at_limit_pct",
+    "joint_speed_max_rad_s",
+    "continuity_limited_pct",
+    "zmp_inside_pct",
+    "zmp_margin_median_mm",
 )
 
 CLIPS_SCHEMA = pa.schema(

@@ -209,6 +209,12 @@ class ClipStore:
         if data is None:
             empty = EMPTY[table].empty_table()
             return empty.select(columns) if columns else empty
+        return self._to_table(data, columns, clip_ids)
+
+    @staticmethod
+    def _to_table(
+        data: ds.Dataset, columns: list[str] | None, clip_ids: Iterable[str] | None
+    ) -> pa.Table:
         filt = None
         if clip_ids is not None:
             filt = pc.field("clip_id").isin(pa.array(sorted(set(clip_ids)), pa.string()))
@@ -220,9 +226,24 @@ class ClipStore:
         columns: list[str] | None = None,
         clip_ids: Iterable[str] | None = None,
     ) -> pa.Table:
+        """The clips rows of a version, with every column of ``CLIPS_SCHEMA`` (or ``columns``):
+        a version written before a column existed reads it as null."""
+        want = list(columns) if columns is not None else CLIPS_SCHEMA.names
+        unknown = [c for c in want if c not in CLIPS_SCHEMA.names]
+        if unknown:
+            raise StoreError(f"unknown clips columns {unknown}")
         if not self.exists():
-            return CLIPS_SCHEMA.empty_table()
-        return self._read("clips", version, columns, clip_ids)
+            return CLIPS_SCHEMA.empty_table().select(want)
+        data = self.dataset("clips", version)
+        if data is None:
+            return CLIPS_SCHEMA.empty_table().select(want)
+        present = set(data.schema.names)
+        table = self._to_table(data, [c for c in want if c in present], clip_ids)
+        for name in want:
+            if name not in present:
+                field = CLIPS_SCHEMA.field(name)
+                table = table.append_column(field, pa.nulls(table.num_rows, field.type))
+        return table.select(want)
 
     def frames(
         self,

@@ -11,6 +11,7 @@ joints sat at their effort limit.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -24,6 +25,7 @@ from runlab.sim.config import SimConfig
 from runlab.sim.model import SimModel, build_sim_model, lowest_foot_point
 from runlab.sim.physics_cpu import CpuPhysics
 from runlab.sim.randomization import sample_params
+from runlab.sim.state import PhysicsState
 
 SATURATION_FRACTION = 0.99  # |τ| at or above this share of the effort limit counts as saturated
 TRACKING_WINDOW_S = 1.0  # tracking error is averaged over the first second (before any fall)
@@ -112,8 +114,11 @@ def track_references(
     seed: int = 0,
     sim: SimModel | None = None,
     nthread: int | None = None,
+    residual: Callable[[PhysicsState, int], np.ndarray] | None = None,
 ) -> TrackingResult:
-    """Track ``references`` (N, T, 58) raw ``[q, q̇]`` at the control rate with zero residual.
+    """Track ``references`` (N, T, 58) raw ``[q, q̇]`` at the control rate with zero residual,
+    or with ``residual(state, t)`` (N, 29) radians added to step t's targets: a scripted feedback
+    law in the residual's place, to ask what a correction of that form does on this prior.
 
     Each reference starts from its first frame (base as ``base_start`` says; upright and at rest
     by default), the lowest sole point just above the floor; step t's joint target is frame
@@ -153,8 +158,10 @@ def track_references(
         sat = np.zeros((n, 29))
         steps = np.zeros(n)
         previous = np.clip(refs[:, 0, :29], lower, upper)
+        state = physics.read()
         for t in range(1, t_len):
-            target = np.clip(refs[:, t, :29], lower, upper)
+            wanted = refs[:, t, :29] if residual is None else refs[:, t, :29] + residual(state, t)
+            target = np.clip(wanted, lower, upper)
             physics.step(target, previous)
             previous = target
             state = physics.read()

@@ -12,13 +12,14 @@ import mujoco
 import numpy as np
 
 from runlab.pipeline.retarget.kinematics import MotionKinematics
+from runlab.pipeline.retarget.zmp import zmp_metrics
 from runlab.robot import G1, resolve_model_path
 
 CONTACT_SOLE_HEIGHT = 0.025  # m: a foot counts as in contact below this (and in the source)
 SKATE_FAST = 0.3  # m/s
 PENETRATION_DEPTH = -0.01  # m
 FEET_AND_PELVIS = ("pelvis", "left_ankle_roll_link", "right_ankle_roll_link")
-# Per-part errors reported next to the feet and pelvis (the summary's, not store columns): the
+# Per-part errors reported next to the feet and pelvis (elbows and wrists are store columns): the
 # arms are where real mocap differs most from the fixtures' locomotion.
 BODY_PARTS = {
     "torso": ("torso_link",),
@@ -149,7 +150,7 @@ def joint_metrics(qpos: np.ndarray, fps: float, g1: G1) -> dict[str, float]:
         "joint_limit_violation_pct": float(outside.any(axis=1).mean() * 100),
         "joint_jump_rad": float(jump),
         "jerk_rad_s3": jerk_mean,
-        # summary-only: speed against the G1's velocity limits, time spent on a shoulder limit
+        # speed against the G1's velocity limits, time spent on a shoulder limit
         "joint_speed_max_rad_s": float(speed.max()),
         "joint_speed_over_limit_pct": float((speed > g1.velocity_limit).any(axis=1).mean() * 100),
         "shoulder_at_limit_pct": float(at_limit[:, shoulders].any(axis=1).mean() * 100),
@@ -171,4 +172,5 @@ def quality_metrics(
     metrics |= foot_metrics(kin, human_contact)
     metrics |= joint_metrics(qpos, kin.fps, g1)
     metrics["self_collision_pct"] = float(self_collision_frames(qpos).mean() * 100)
+    metrics |= zmp_metrics(kin.com, kin.sole_points, kin.fps)
     return metrics

@@ -83,6 +83,7 @@ CLIP_COLUMNS = (
     ("shoulder_at_limit_pct", "shoulder on limit %", "{:.0f}"),
     ("joint_speed_max_rad_s", "max joint rad/s", "{:.1f}"),
     ("continuity_limited_pct", "step-limited %", "{:.1f}"),
+    ("zmp_inside_pct", "ZMP in support %", "{:.0f}"),
 )
 MAX_CLIP_ROWS = 12
 
