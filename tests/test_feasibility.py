@@ -53,6 +53,35 @@ def test_a_reference_that_kicks_a_leg_out_falls(default_pose):
     assert res.fell[0]
 
 
+def test_a_scripted_residual_acts_on_the_targets_and_sees_the_state(default_pose):
+    """The same kick as a residual on a reference that stands: it falls; a residual that
+    cancels a kicking reference's kick from step 10 on keeps it standing."""
+    cfg = load_sim_config(NOMINAL)
+    g1 = load_g1()
+    hip_roll = g1.joint_names.index("left_hip_roll_joint")
+    kick = np.minimum(g1.upper[hip_roll], 1.5) - default_pose[hip_roll]
+    seen: list[float] = []
+
+    def push(state, t):
+        seen.append(float(state.qpos[0, 2]))  # the base height it is handed
+        out = np.zeros((1, 29))
+        out[0, hip_roll] = kick if t >= 10 else 0.0
+        return out
+
+    stands = constant_references(default_pose, 1, 151)
+    assert track_references(cfg, stands, residual=push).fell[0]
+    assert 0.5 < seen[0] < 1.0  # the spawn state, before the first step
+    kicking = stands.copy()
+    kicking[0, 10:, hip_roll] += kick
+
+    def cancel(state, t):
+        out = np.zeros((1, 29))
+        out[0, hip_roll] = -kick if t >= 10 else 0.0
+        return out
+
+    assert not track_references(cfg, kicking, residual=cancel).fell[0]
+
+
 def test_action_scale_is_separate_from_kp():
     from runlab.sim.model import build_sim_model
 
