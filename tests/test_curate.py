@@ -405,3 +405,13 @@ def test_retarget_then_curate_on_the_small_fixtures(tmp_path):
     assert "setting command.cutoff_hz: 0.7 → 1.5" in d["explanation"]
     assert d["change_counts"]["frames"] == store.clips(2).num_rows
     assert content_hash(store, 0, recompute=True).ok
+
+
+def test_self_contact_is_judged_by_depth_not_by_grazing():
+    base = {"status": "ok", "motion_class": "walk", "duration": 10.0, "speed_max": 1.0}
+    grazing = {**base, "q_self_collision_pct": 40.0, "q_self_collision_deep_pct": 0.0,
+               "q_self_collision_depth_mm": 6.0}  # fmt: skip
+    through = {**grazing, "q_self_collision_deep_pct": 20.0, "q_self_collision_depth_mm": 35.0}
+    assert not [r for r in reject_reasons(grazing, CFG) if "self_collision" in r]
+    reasons = [r for r in reject_reasons(through, CFG) if "self_collision" in r]
+    assert len(reasons) == 1 and "q_self_collision_deep_pct" in reasons[0]

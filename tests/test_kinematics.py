@@ -87,3 +87,14 @@ def test_self_collision_is_detected(g1):
     kin = compute_kinematics(q, FPS, g1)
     m = quality_metrics(q, kin, g1, np.zeros((2, 2), dtype=bool))
     assert m["self_collision_pct"] == pytest.approx(50.0)
+    # the depth, and whether it is deep (legs crossed into each other) or grazing
+    from runlab.pipeline.retarget.quality import SELF_COLLISION_DEEP, self_collision_depths
+
+    depth = self_collision_depths(q)
+    assert depth[0] == 0.0 and depth[1] > 0.0
+    assert m["self_collision_depth_mm"] == pytest.approx(depth[1] * 1000)
+    assert m["self_collision_deep_pct"] == (50.0 if depth[1] > SELF_COLLISION_DEEP else 0.0)
+    # a smaller inward swing grazes: shallower than the full one
+    q[1, 7 + i] = g1.lower[i] * 0.7
+    q[1, 7 + j] = g1.upper[j] * 0.7
+    assert self_collision_depths(q)[1] < depth[1]

@@ -117,6 +117,8 @@ QUALITY_METRICS: tuple[str, ...] = (
     "continuity_limited_pct",
     "zmp_inside_pct",
     "zmp_margin_median_mm",
+    "self_collision_deep_pct",
+    "self_collision_depth_mm",
 )
 
 CLIPS_SCHEMA = pa.schema(

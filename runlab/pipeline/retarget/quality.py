@@ -18,6 +18,9 @@ from runlab.robot import G1, resolve_model_path
 CONTACT_SOLE_HEIGHT = 0.025  # m: a foot counts as in contact below this (and in the source)
 SKATE_FAST = 0.3  # m/s
 PENETRATION_DEPTH = -0.01  # m
+# Self-contact deeper than this is an arm through the body, not capsules grazing (the policy
+# simulator has no robot-robot contacts, so grazing costs it nothing).
+SELF_COLLISION_DEEP = 0.01  # m
 FEET_AND_PELVIS = ("pelvis", "left_ankle_roll_link", "right_ankle_roll_link")
 # Per-part errors reported next to the feet and pelvis (elbows and wrists are store columns): the
 # arms are where real mocap differs most from the fixtures' locomotion.
@@ -36,11 +39,12 @@ def _collision_model(entry: str) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(resolve_model_path(entry)))
 
 
-def self_collision_frames(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarray:
-    """Per frame: any contact between two robot bodies that are not parent and child."""
+def self_collision_depths(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarray:
+    """Per frame: the deepest penetration (m, 0 when none) between two robot bodies that are not
+    parent and child, on the capsule model the policy simulator uses."""
     model = _collision_model(entry)
     data = mujoco.MjData(model)
-    hits = np.zeros(qpos.shape[0], dtype=bool)
+    depth = np.zeros(qpos.shape[0])
     parent = model.body_parentid
     for t in range(qpos.shape[0]):
         data.qpos[:] = qpos[t]
@@ -50,10 +54,13 @@ def self_collision_frames(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarr
             b1, b2 = model.geom_bodyid[c.geom1], model.geom_bodyid[c.geom2]
             if 0 in (b1, b2) or parent[b1] == b2 or parent[b2] == b1:
                 continue
-            if c.dist < 0:
-                hits[t] = True
-                break
-    return hits
+            depth[t] = max(depth[t], -c.dist)
+    return depth
+
+
+def self_collision_frames(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarray:
+    """Per frame: any penetrating contact between two robot bodies that are not parent and child."""
+    return self_collision_depths(qpos, entry) > 0
 
 
 def _robot_body_positions(kin: MotionKinematics, g1: G1, bodies: tuple[str, ...]) -> np.ndarray:
@@ -171,6 +178,9 @@ def quality_metrics(
         metrics |= keypoint_errors(kin, g1, bodies, targets)
     metrics |= foot_metrics(kin, human_contact)
     metrics |= joint_metrics(qpos, kin.fps, g1)
-    metrics["self_collision_pct"] = float(self_collision_frames(qpos).mean() * 100)
+    depth = self_collision_depths(qpos)
+    metrics["self_collision_pct"] = float((depth > 0).mean() * 100)
+    metrics["self_collision_deep_pct"] = float((depth > SELF_COLLISION_DEEP).mean() * 100)
+    metrics["self_collision_depth_mm"] = float(depth.max() * 1000) if depth.size else 0.0
     metrics |= zmp_metrics(kin.com, kin.sole_points, kin.fps)
     return metrics
