@@ -131,3 +131,33 @@ def test_frame_rate_and_length_are_checked_the_same_way_for_every_importer(mixed
     assert "implausible frame rate" in errors["megahertz"]
     assert "blink.pkl" in errors["blink"] and "fewer than 2 frames" in errors["blink"]
     assert all("\n" not in e for e in errors.values())
+
+
+def test_an_imported_clip_off_the_floor_is_repaired_and_the_repair_recorded(mixed_store, tmp_path):
+    """The same G1 clip exported 3 cm up and 2 cm down comes back on the floor, with the shift in
+    `repairs`; 12 cm up is beyond the repair and left for the quality limits."""
+    import dataclasses
+    import json
+
+    _, _, _, motion = mixed_store
+    src = tmp_path / "g1"
+    src.mkdir()
+    for name, dz in (("up3", 0.03), ("down2", -0.02), ("up12", 0.12), ("same", 0.0)):
+        write_robot_motion(dataclasses.replace(motion, root_pos=motion.root_pos + np.array([0, 0, dz])),
+                           src / f"{name}.npz")  # fmt: skip
+    config = load_retarget_config()
+    run_retarget(src, tmp_path / "store", config, None, True, progress=False)
+    store = ClipStore(tmp_path / "store")
+    rows = {r["clip_id"]: r for r in store.clips().to_pylist()}
+    frames = store.frames(columns=["clip_id", "frame", "root_pos"]).to_pydict()
+    ids = np.array(frames["clip_id"])
+    z = np.array(frames["root_pos"])[:, 2]
+    base = z[ids == "same"]
+    assert rows["same"]["repairs"] is None
+    for name, dz in (("up3", 0.03), ("down2", -0.02)):
+        shift = json.loads(rows[name]["repairs"])["ground_offset_m"]
+        assert shift == pytest.approx(-dz, abs=0.004)
+        np.testing.assert_allclose(z[ids == name], base, atol=0.005)
+        assert rows[name]["q_penetration_pct"] == 0.0
+    assert rows["up12"]["repairs"] is None
+    assert rows["up12"]["q_floating_p95_mm"] > 100

@@ -415,6 +415,7 @@ def _summary(source, store, version, found, up_to_date, stored, skipped, workers
                 "frames": r.get("n_frames"),
                 "looks_like": classes.get(r["clip_id"]),
                 "scale_fit": r.get("scale_fit"),
+                "repairs": r.get("repairs"),
                 **{k: round(v, 3) for k, v in (r.get("metrics") or {}).items()},
             }
             for r in rows

@@ -6,6 +6,7 @@ spawn process pool or as a Ray task. It never touches the clip store.
 
 from __future__ import annotations
 
+import json
 import time
 import traceback
 from dataclasses import dataclass
@@ -193,19 +194,42 @@ def _import_robot(job: ClipJob, g1, fps: float):
     motion = resample_robot_motion(raw, fps).reordered(g1.joint_names)
     _checks.require_resampled_frames(job.path, raw.n_frames, raw.fps, motion.n_frames, fps)
     cfg = job.config_raw["contacts"]
-    # No human source: contacts come from the robot's own soles (same rule as for humans).
-    kin = compute_kinematics(motion.qpos, fps, g1)
-    contact = np.column_stack([
-        foot_contacts(
-            kin.foot_pos[:, s : s + 1], fps, cfg["height_on"], cfg["height_off"],
-            cfg["speed_on"], cfg["speed_off"], cfg["min_frames"], cfg["ground_percentile"],
-        )[0]
-        for s in range(2)
-    ])  # fmt: skip
+
+    def soles_and_contacts(m):
+        # No human source: contacts come from the robot's own soles (same rule as for humans).
+        k = compute_kinematics(m.qpos, fps, g1)
+        c = np.column_stack([
+            foot_contacts(
+                k.foot_pos[:, s : s + 1], fps, cfg["height_on"], cfg["height_off"],
+                cfg["speed_on"], cfg["speed_off"], cfg["min_frames"], cfg["ground_percentile"],
+            )[0]
+            for s in range(2)
+        ])  # fmt: skip
+        return k, c
+
+    kin, contact = soles_and_contacts(motion)
+    repairs: dict[str, float] = {}
+    offset = ground_offset(kin.sole_height, contact, job.config_raw.get("import_repair", {}))
+    if offset is not None:
+        motion = motion.shifted_up(-offset)
+        kin, contact = soles_and_contacts(motion)
+        repairs["ground_offset_m"] = round(-offset, 4)
     metrics = quality_metrics(motion.qpos, kin, g1, contact)
     columns = _robot_columns(motion, kin, contact)
-    return (
-        columns,
-        {"source_format": motion.source_format, "subject": job.path.parent.name},
-        metrics,
-    )
+    meta = {"source_format": motion.source_format, "subject": job.path.parent.name}
+    if repairs:
+        meta["repairs"] = json.dumps(repairs, sort_keys=True)
+    return columns, meta, metrics
+
+
+def ground_offset(sole_height: np.ndarray, contact: np.ndarray, cfg: dict) -> float | None:
+    """Height (m) of the floor the clip's soles stand on, when ``[import_repair]`` would remove
+    it: the median over contact frames of the lowest sole in contact, if its size is within
+    (tolerance_m, max_offset_m]; None otherwise (or with no contact frames)."""
+    if not cfg.get("ground_offset", False) or not contact.any():
+        return None
+    lowest = np.where(contact, sole_height, np.inf).min(axis=1)
+    level = float(np.median(lowest[np.isfinite(lowest)]))
+    if cfg["tolerance_m"] < abs(level) <= cfg["max_offset_m"]:
+        return level
+    return None

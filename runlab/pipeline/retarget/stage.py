@@ -147,6 +147,11 @@ def render(summary: dict[str, Any]):
                 f"[yellow]not locomotion[/yellow] (curate rejects class other): "
                 f"{', '.join(others[:8])}{more}"
             )
+    repaired = [(c["clip_id"], c["repairs"]) for c in summary.get("clips", []) if c.get("repairs")]
+    if repaired:
+        listing = ", ".join(f"{cid} {rep}" for cid, rep in repaired[:8])
+        more = f" … and {len(repaired) - 8} more" if len(repaired) > 8 else ""
+        parts.append(f"[yellow]repaired on import[/yellow] ({len(repaired)}): {listing}{more}")
     for f in summary.get("failed", [])[:10]:
         parts.append(f"[red]failed[/red] {f['clip_id']}: {f['error']}")
     for f in summary.get("kept_good", [])[:10]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,3 +49,9 @@ class RobotMotion:
             self.source, self.source_format, self.fps, self.root_pos, self.root_quat,
             self.joint_pos[:, idx], tuple(joint_names), dict(self.meta),
         )  # fmt: skip
+
+    def shifted_up(self, dz: float) -> RobotMotion:
+        """The same motion with the base ``dz`` metres higher (a floor-offset repair)."""
+        root = self.root_pos.copy()
+        root[:, 2] += dz
+        return dataclasses.replace(self, root_pos=root)
