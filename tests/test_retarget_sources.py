@@ -143,8 +143,8 @@ def test_an_imported_clip_off_the_floor_is_repaired_and_the_repair_recorded(mixe
     src = tmp_path / "g1"
     src.mkdir()
     for name, dz in (("up3", 0.03), ("down2", -0.02), ("up12", 0.12), ("same", 0.0)):
-        write_robot_motion(dataclasses.replace(motion, root_pos=motion.root_pos + np.array([0, 0, dz])),
-                           src / f"{name}.npz")  # fmt: skip
+        moved = dataclasses.replace(motion, root_pos=motion.root_pos + np.array([0.0, 0.0, dz]))
+        write_robot_motion(moved, src / f"{name}.npz")
     config = load_retarget_config()
     run_retarget(src, tmp_path / "store", config, None, True, progress=False)
     store = ClipStore(tmp_path / "store")
