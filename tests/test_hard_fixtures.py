@@ -52,6 +52,17 @@ def test_jumps_leave_the_floor_and_crouches_bend_the_knees(tmp_path, hard):
     assert 0.4 * 50 <= airborne.sum() <= 1.0 * 50  # two flights, 0.31 s and 0.40 s
 
 
+def test_arms_raised_overhead_follow_the_human_elbows(hard):
+    """Raised sideways past the G1's shoulder-roll range, the arms go up through flexion (the
+    planned branch) instead of parking on the roll limit 5-10 cm off the elbow target."""
+    summary, _ = hard
+    clips = {c["clip_id"].rsplit("/", 1)[-1]: c for c in summary["clips"]}
+    assert clips["arms_overhead_walk"]["keypoint_error_elbows_mm"] < 25.0  # 49 when parked
+    assert clips["arms_overhead_turn"]["keypoint_error_elbows_mm"] < 40.0  # 65 when parked
+    for c in clips.values():
+        assert c["keypoint_error_wrists_mm"] < 30.0
+
+
 def test_skate_has_two_definitions_and_a_pivot_moves_the_ankle_more(hard):
     summary, _ = hard
     for clip in summary["clips"]:

@@ -103,6 +103,17 @@ class ClipIK:
                 f"[ik.com] cost must be >= 0 and support_shrink in [0, 1], got {com!r}"
             )
         self.com = mink.ComTask(cost=[self.com_cost, self.com_cost, 0.0])
+        self.arm_cost = float(cfg.get("arm_branch_cost", 0.0))
+        self.arm_tables = {}
+        if self.arm_cost > 0:
+            from runlab.pipeline.retarget.arm_branch import arm_table
+
+            self.arm_tables = {side: arm_table(g1, side) for side in ("left", "right")}
+            cost = np.zeros(self.model.nv)
+            base = self.model.nv - len(g1.joint_names)
+            for t in self.arm_tables.values():
+                cost[[base + t.pitch_joint, base + t.roll_joint]] = self.arm_cost
+            self.arm_posture = mink.PostureTask(self.model, cost=cost)
         self.sole = {
             side: (
                 mujoco.mj_name2id(
@@ -137,6 +148,48 @@ class ClipIK:
         self.com.set_target(com)
         return True
 
+    def _arm_frame_target(self, plan: tuple[np.ndarray, np.ndarray] | None, t: int) -> bool:
+        """Point the arm posture task at frame t's planned shoulders; False when no arm is
+        raised then (ordinary arm swing is left to the position tasks and collision limits)."""
+        if plan is None or not plan[1][t].any():
+            return False
+        target = plan[0][t].copy()
+        for side, table in enumerate(self.arm_tables.values()):
+            if not plan[1][t, side]:  # this arm hangs: hold it where it is
+                idx = [7 + table.pitch_joint, 7 + table.roll_joint]
+                target[idx] = self.configuration.q[idx]
+        self.arm_posture.set_target(target)
+        return True
+
+    def _arm_targets(self, targets: IKTargets) -> tuple[np.ndarray, np.ndarray] | None:
+        """(T, nq) posture targets holding the planned shoulder branch, and (T, 2) whether each
+        arm is raised past ``arm_branch_min_elevation_deg`` (None when off or when the clip has
+        no arm targets)."""
+        names = targets.body_names
+        need = ["torso_link"] + [f"{s}_{b}" for s in ("left", "right")
+                                 for b in ("shoulder_roll_link", "elbow_link")]  # fmt: skip
+        if not self.arm_tables or any(n not in names for n in need):
+            return None
+        from runlab.pipeline.retarget.arm_branch import plan_branch
+
+        cfg = self.config.section("ik")
+        torso = targets.rotation[:, names.index("torso_link")]
+        n = targets.position.shape[0]
+        out = np.tile(self.g1.default_qpos(), (n, 1))
+        raised = np.zeros((n, 2), dtype=bool)
+        min_cos = np.cos(np.deg2rad(float(cfg.get("arm_branch_min_elevation_deg", 70.0))))
+        for k, (side, table) in enumerate(self.arm_tables.items()):
+            arm = (targets.position[:, names.index(f"{side}_elbow_link")]
+                   - targets.position[:, names.index(f"{side}_shoulder_roll_link")])  # fmt: skip
+            local = np.einsum("tji,tj->ti", torso, arm)  # into the torso frame
+            local /= np.maximum(np.linalg.norm(local, axis=1, keepdims=True), 1e-9)
+            path = plan_branch(table, local, float(cfg.get("arm_branch_move_cost", 0.02)))
+            out[:, 7 + table.pitch_joint] = path[:, 0]
+            out[:, 7 + table.roll_joint] = path[:, 1]
+            hanging = table.direction[np.argmin(np.abs(table.pitch)), np.argmin(np.abs(table.roll))]
+            raised[:, k] = local @ hanging < min_cos
+        return out, raised
+
     def _too_close(self) -> bool:
         bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
         return bool(bound is not None and np.any(bound <= 0.0))
@@ -155,6 +208,7 @@ class ClipIK:
         poses = np.concatenate([quats.reshape(n, k, 4), targets.position], axis=-1)
         dt = 1.0 / fps
         tasks = [*self.tasks, self.posture]
+        arm_plan = self._arm_targets(targets)
         # The continuity limit: a joint's change between stored frames, whatever the iterations.
         frame_speed = np.minimum(
             self.g1.velocity_limit * cfg["frame_velocity_scale"], cfg["frame_step_max_rad"] / dt
@@ -171,6 +225,7 @@ class ClipIK:
         for t in range(n):
             for task, i in zip(self.tasks, self.active, strict=True):
                 task.set_target(mink.SE3(wxyz_xyz=poses[t, i]))
+            arm_task = self._arm_frame_target(arm_plan, t)
             for s, side in enumerate(("left", "right")):
                 boost = 2.0 if targets.contacts[t, s] else 1.0
                 self.tasks[self.feet[side]].set_position_cost(
@@ -190,6 +245,8 @@ class ClipIK:
             for it in range(budget):
                 tic = time.perf_counter()
                 frame_tasks = [*tasks, self.com] if self._com_target(targets.contacts[t]) else tasks
+                if arm_task:
+                    frame_tasks = [*frame_tasks, self.arm_posture]
                 try:
                     v = mink.solve_ik(self.configuration, frame_tasks, dt, cfg["solver"],
                                       damping=cfg["damping"], limits=limits)  # fmt: skip
