@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from runlab.pipeline.retarget.targets import IKTargets
 from runlab.robot import G1, qpos_to_pinocchio
 
 
@@ -103,3 +104,37 @@ def _reach(value: np.ndarray, move_cost: float, window: int) -> np.ndarray:
             np.minimum(best[tuple(lo)], out[tuple(hi)] + step, out=best[tuple(lo)])
         out = best
     return out
+
+
+def shoulder_targets(
+    tables: dict[str, ArmTable],
+    targets: IKTargets,
+    default_qpos: np.ndarray,
+    move_cost: float,
+    min_elevation_deg: float,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(T, nq) posture targets holding each arm's planned (pitch, roll), and (T, arms) whether
+    the human's upper arm is raised more than ``min_elevation_deg`` from hanging (the frames the
+    target acts on); None when the clip has no torso, shoulder or elbow targets."""
+    names = targets.body_names
+    need = ["torso_link"] + [
+        f"{s}_{b}" for s in tables for b in ("shoulder_roll_link", "elbow_link")
+    ]
+    if any(n not in names for n in need):
+        return None
+    torso = targets.rotation[:, names.index("torso_link")]
+    n = targets.position.shape[0]
+    out = np.tile(default_qpos, (n, 1))
+    raised = np.zeros((n, len(tables)), dtype=bool)
+    min_cos = np.cos(np.deg2rad(min_elevation_deg))
+    for k, (side, table) in enumerate(tables.items()):
+        arm = (targets.position[:, names.index(f"{side}_elbow_link")]
+               - targets.position[:, names.index(f"{side}_shoulder_roll_link")])  # fmt: skip
+        local = np.einsum("tji,tj->ti", torso, arm)  # into the torso frame
+        local /= np.maximum(np.linalg.norm(local, axis=1, keepdims=True), 1e-9)
+        path = plan_branch(table, local, move_cost)
+        out[:, 7 + table.pitch_joint] = path[:, 0]
+        out[:, 7 + table.roll_joint] = path[:, 1]
+        hanging = table.direction[np.argmin(np.abs(table.pitch)), np.argmin(np.abs(table.roll))]
+        raised[:, k] = local @ hanging < min_cos
+    return out, raised

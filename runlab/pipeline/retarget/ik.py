@@ -162,33 +162,16 @@ class ClipIK:
         return True
 
     def _arm_targets(self, targets: IKTargets) -> tuple[np.ndarray, np.ndarray] | None:
-        """(T, nq) posture targets holding the planned shoulder branch, and (T, 2) whether each
-        arm is raised past ``arm_branch_min_elevation_deg`` (None when off or when the clip has
-        no arm targets)."""
-        names = targets.body_names
-        need = ["torso_link"] + [f"{s}_{b}" for s in ("left", "right")
-                                 for b in ("shoulder_roll_link", "elbow_link")]  # fmt: skip
-        if not self.arm_tables or any(n not in names for n in need):
+        if not self.arm_tables:
             return None
-        from runlab.pipeline.retarget.arm_branch import plan_branch
+        from runlab.pipeline.retarget.arm_branch import shoulder_targets
 
         cfg = self.config.section("ik")
-        torso = targets.rotation[:, names.index("torso_link")]
-        n = targets.position.shape[0]
-        out = np.tile(self.g1.default_qpos(), (n, 1))
-        raised = np.zeros((n, 2), dtype=bool)
-        min_cos = np.cos(np.deg2rad(float(cfg.get("arm_branch_min_elevation_deg", 70.0))))
-        for k, (side, table) in enumerate(self.arm_tables.items()):
-            arm = (targets.position[:, names.index(f"{side}_elbow_link")]
-                   - targets.position[:, names.index(f"{side}_shoulder_roll_link")])  # fmt: skip
-            local = np.einsum("tji,tj->ti", torso, arm)  # into the torso frame
-            local /= np.maximum(np.linalg.norm(local, axis=1, keepdims=True), 1e-9)
-            path = plan_branch(table, local, float(cfg.get("arm_branch_move_cost", 0.02)))
-            out[:, 7 + table.pitch_joint] = path[:, 0]
-            out[:, 7 + table.roll_joint] = path[:, 1]
-            hanging = table.direction[np.argmin(np.abs(table.pitch)), np.argmin(np.abs(table.roll))]
-            raised[:, k] = local @ hanging < min_cos
-        return out, raised
+        return shoulder_targets(
+            self.arm_tables, targets, self.g1.default_qpos(),
+            float(cfg.get("arm_branch_move_cost", 0.02)),
+            float(cfg.get("arm_branch_min_elevation_deg", 70.0)),
+        )  # fmt: skip
 
     def _too_close(self) -> bool:
         bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
