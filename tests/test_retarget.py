@@ -189,6 +189,19 @@ def test_bad_posture_joint_costs_are_refused(g1, costs, message):
         ClipIK(load_retarget_config(overrides={"ik.posture_joint_costs": costs}), g1)
 
 
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("ik.frame_step_max_rad", 0.0, "frame_step_max_rad must be > 0"),
+        ("ik.frame_velocity_scale", -1.0, "frame_velocity_scale must be > 0"),
+        ("ik.arm_branch_cost", -0.1, "arm_branch_cost must be >= 0"),
+    ],
+)
+def test_bad_continuity_and_arm_settings_are_refused(g1, key, value, message):
+    with pytest.raises(ConfigError, match=message):
+        ClipIK(load_retarget_config(overrides={key: value}), g1)
+
+
 def test_a_bad_ik_setting_stops_the_batch_once_and_leaves_the_store_as_it_was(tmp_path, small_data):
     src = _source(tmp_path, small_data, ["side_step_left"])
     store = tmp_path / "store"

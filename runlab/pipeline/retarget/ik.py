@@ -103,7 +103,14 @@ class ClipIK:
                 f"[ik.com] cost must be >= 0 and support_shrink in [0, 1], got {com!r}"
             )
         self.com = mink.ComTask(cost=[self.com_cost, self.com_cost, 0.0])
+        for key in ("frame_velocity_scale", "frame_step_max_rad"):
+            if not float(cfg[key]) > 0:
+                raise ConfigError(f"[ik] {key} must be > 0 (it bounds each joint's change per "
+                                  f"frame), got {cfg[key]!r}")  # fmt: skip
         self.arm_cost = float(cfg.get("arm_branch_cost", 0.0))
+        if self.arm_cost < 0 or not 0 < float(cfg.get("arm_branch_min_elevation_deg", 70)) < 180:
+            raise ConfigError("[ik] arm_branch_cost must be >= 0 (0: off) and "
+                              "arm_branch_min_elevation_deg in (0, 180)")  # fmt: skip
         self.arm_tables = {}
         if self.arm_cost > 0:
             from runlab.pipeline.retarget.arm_branch import arm_table
