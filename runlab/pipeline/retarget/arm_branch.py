@@ -132,9 +132,10 @@ def shoulder_targets(
                - targets.position[:, names.index(f"{side}_shoulder_roll_link")])  # fmt: skip
         local = np.einsum("tji,tj->ti", torso, arm)  # into the torso frame
         local /= np.maximum(np.linalg.norm(local, axis=1, keepdims=True), 1e-9)
-        path = plan_branch(table, local, move_cost)
-        out[:, 7 + table.pitch_joint] = path[:, 0]
-        out[:, 7 + table.roll_joint] = path[:, 1]
         hanging = table.direction[np.argmin(np.abs(table.pitch)), np.argmin(np.abs(table.roll))]
         raised[:, k] = local @ hanging < min_cos
-    return out, raised
+        if raised[:, k].any():  # an arm that is never raised needs no plan
+            path = plan_branch(table, local, move_cost)
+            out[:, 7 + table.pitch_joint] = path[:, 0]
+            out[:, 7 + table.roll_joint] = path[:, 1]
+    return (out, raised) if raised.any() else None
