@@ -19,7 +19,7 @@ def hard(tmp_path_factory, small_data) -> tuple[dict, ClipStore]:
     root = tmp_path_factory.mktemp("hard")
     clips = generate_hard_fixtures(root / "src" / "RunlabSynthHard")
     assert {c.name for c in clips} >= {"arms_overhead_walk", "dance_arms_stand", "spin_in_place",
-                                       "jump_in_place", "crouch_stand"}  # fmt: skip
+                                       "jump_in_place", "crouch_stand", "pivot_turn"}  # fmt: skip
     summary = run_retarget(root / "src", root / "store", load_retarget_config(),
                            small_data / "body_models", True, progress=False)  # fmt: skip
     return summary, ClipStore(root / "store")
@@ -63,12 +63,29 @@ def test_arms_raised_overhead_follow_the_human_elbows(hard):
         assert c["keypoint_error_wrists_mm"] < 30.0
 
 
+def test_the_pivot_fixture_turns_on_a_pinned_toe_ball_with_the_other_foot_up(tmp_path):
+    from runlab.pipeline.fixtures import gait_stats
+
+    (pivot,) = [c for c in generate_hard_fixtures(tmp_path) if c.name == "pivot_turn"]
+    feet = gait_stats._contacts(gait_stats.load_clip(pivot.path), gait_stats._config(None))
+    turning = slice(int(2.5 * pivot.fps), int(4.5 * pivot.fps))
+    left, right = feet["left"], feet["right"]
+    assert left["contact"][turning].all() and not right["contact"][turning].any()
+    assert np.ptp(left["xy"][turning, 1], axis=0).max() < 0.005  # the toe ball stays put
+    assert np.ptp(left["xy"][turning, 0], axis=0).max() > 0.1  # the ankle goes round it
+    assert right["height"][turning].min() > 0.05
+
+
 def test_skate_has_two_definitions_and_a_pivot_moves_the_ankle_more(hard):
     summary, _ = hard
     for clip in summary["clips"]:
         assert clip["ankle_skate_cm_s"] >= 0.0 and clip["foot_skate_cm_s"] >= 0.0
     (spin,) = [c for c in summary["clips"] if c["clip_id"].endswith("spin_in_place")]
     assert spin["ankle_skate_cm_s"] > spin["foot_skate_cm_s"]
+    # turning on the ball of one foot: the contact point stays pinned, the ankle circles it
+    (pivot,) = [c for c in summary["clips"] if c["clip_id"].endswith("pivot_turn")]
+    assert pivot["foot_skate_cm_s"] < 1.0
+    assert pivot["ankle_skate_cm_s"] > 5 * pivot["foot_skate_cm_s"]
 
 
 def test_hard_clips_retarget_onto_the_floor_within_the_g1_speed_limits(hard):
@@ -99,7 +116,7 @@ def test_no_hard_clip_without_periodic_gait_is_called_walking_or_running(hard):
     assert looks["arms_overhead_walk"] == "walk"  # walking with raised arms is still walking
     assert looks["spin_in_place"] not in ("walk", "run")  # stepping on the spot: stand + walk
     for name in ("reach_up_stand", "dance_arms_stand", "arms_overhead_turn", "jump_in_place",
-                 "crouch_stand"):  # fmt: skip
+                 "crouch_stand", "pivot_turn"):  # fmt: skip
         assert looks[name] == "other", (name, looks[name])
 
 
