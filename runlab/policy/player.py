@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from runlab.sim import frames
+from runlab.sim.balance import BalanceGains, state_feedback
 from runlab.sim.config import SimConfig
 from runlab.sim.env import lowest_foot_point
 from runlab.sim.model import SimModel, build_sim_model
@@ -84,6 +85,7 @@ def play(
     residual: bool = True,
     viewer: bool = False,
     actor_reference: bool = False,
+    balance: BalanceGains | None = None,
 ) -> PlayerResult:
     """Run ``len(commands)`` control steps; stops early on a fall."""
     m = sim.model
@@ -128,6 +130,10 @@ def play(
         obs = actor_observation(x, q_default, actor_reference)[0].numpy()
         a = np.clip(policy(obs), -10.0, 10.0)
         base = ref[:29] if residual else q_default.numpy()
+        if balance is not None:
+            contact = torch.as_tensor(d.sensordata[sim.foot_contact_adr] > 0.5)[None]
+            cmd = torch.as_tensor(commands[t][None], dtype=torch.float32)
+            base = base + state_feedback(balance, qpos, qvel, contact, cmd)[0].double().numpy()
         target = np.clip(base + scale * a, lower, upper)
         d.ctrl[:] = target
         mujoco.mj_step(m, d, nstep=cfg.decimation)
@@ -188,6 +194,7 @@ def find_artifacts(policy_run: Path, variant: str) -> dict[str, Any]:
         "residual": v.get("residual", True),
         "use_cmg": v.get("use_cmg", True),
         "actor_reference": v.get("actor_reference", False),
+        "balance": v.get("balance", False),
     }
 
 
@@ -222,6 +229,7 @@ def main(argv: list[str] | None = None) -> None:
         art["residual"],
         args.viewer,
         art["actor_reference"],
+        BalanceGains.from_dict(cfg.raw.get("balance")) if art["balance"] else None,
     )
     speed = result.velocity[max(0, result.steps // 4) :, 0].mean() if result.steps else float("nan")
     print(

@@ -17,6 +17,7 @@ SIM_FILES = {
     "sim": "sim/g1.toml",
     "rewards": "sim/rewards.toml",
     "randomization": "sim/randomization.toml",
+    "balance": "sim/balance.toml",
 }
 
 
@@ -35,6 +36,10 @@ class SimConfig:
     @property
     def randomization(self) -> dict[str, Any]:
         return self.raw["randomization"]
+
+    @property
+    def balance(self) -> dict[str, Any]:
+        return self.raw["balance"]
 
     @property
     def physics_dt(self) -> float:
@@ -60,7 +65,7 @@ class SimConfig:
 
 
 def sim_schema(raw: dict[str, Any] | None = None) -> Schema:
-    """The three files' keys (each top-level key names its file), plus ``raw``'s (a stored run's
+    """The files' keys (each top-level key names its file), plus ``raw``'s (a stored run's
     configuration); an actuator group may set its own ``natural_frequency_hz``."""
     files = {key: load_toml(name) for key, name in SIM_FILES.items()}
     optional = {"sim": {"actuation": {"groups": [{"natural_frequency_hz": 0.0}]}}}

@@ -25,6 +25,7 @@ from runlab.models.checkpoint import Generator
 from runlab.models.inference import CMGRuntime
 from runlab.robot import match_joints
 from runlab.sim import frames
+from runlab.sim.balance import BalanceGains, state_feedback
 from runlab.sim.commands import CommandSampler
 from runlab.sim.config import SimConfig
 from runlab.sim.curriculum import CommandCurriculum, CurriculumConfig
@@ -145,6 +146,7 @@ class G1Env(VecEnv):
         self.lower = f32(g1.lower)
         self.upper = f32(g1.upper)
         self.action_scale = f32(self.sim.actuation.action_scale)
+        self.balance = BalanceGains.from_dict(cfg.raw.get("balance")) if variant.balance else None
         self.reward_spec = self._reward_spec()
         self.reward_dt = self.control_dt if cfg.rewards.get("dt_scale", False) else 1.0
         self.command_schedule = None
@@ -343,6 +345,11 @@ class G1Env(VecEnv):
         a = actions.detach().to(self.dev, torch.float32).clamp(-ACTION_CLIP, ACTION_CLIP)
         q_ref, qd_ref = self.ref[:, :NUM_JOINTS], self.ref[:, NUM_JOINTS:]
         base = q_ref if self.variant.residual else self.q_default.expand_as(a)
+        if self.balance is not None:
+            s = self._state  # the state the policy observed
+            base = base + state_feedback(
+                self.balance, s.qpos, s.qvel, s.foot_contact, self.commands.command
+            )
         target = torch.clamp(base + self.action_scale * a, self.lower, self.upper)
         self.physics.step(target, self.target)
         self.target = target

@@ -25,7 +25,7 @@ from runlab.sim.config import SimConfig
 from runlab.sim.model import SimModel, build_sim_model, lowest_foot_point
 from runlab.sim.physics_cpu import CpuPhysics
 from runlab.sim.randomization import sample_params
-from runlab.sim.state import PhysicsState
+from runlab.sim.state import PhysicsParams, PhysicsState
 
 SATURATION_FRACTION = 0.99  # |τ| at or above this share of the effort limit counts as saturated
 TRACKING_WINDOW_S = 1.0  # tracking error is averaged over the first second (before any fall)
@@ -115,6 +115,7 @@ def track_references(
     sim: SimModel | None = None,
     nthread: int | None = None,
     residual: Callable[[PhysicsState, int], np.ndarray] | None = None,
+    draw_ids: np.ndarray | None = None,
 ) -> TrackingResult:
     """Track ``references`` (N, T, 58) raw ``[q, q̇]`` at the control rate with zero residual,
     or with ``residual(state, t)`` (N, 29) radians added to step t's targets: a scripted feedback
@@ -125,7 +126,9 @@ def track_references(
     t + 1 clipped to the joint limits (what the environment does with a zero action). A
     reference has fallen when the base drops below ``episode.min_base_height`` or tilts past
     ``episode.max_tilt_deg`` (the environment's termination). ``reference_xy`` (N, 2) is the
-    displacement each reference asks for over its length, for the drift error.
+    displacement each reference asks for over its length, for the drift error. ``draw_ids``
+    (N,) gives robots the same randomised physics when their ids agree (common random numbers
+    for comparing feedback laws); by default every robot has its own draw.
     """
     refs = np.asarray(references, dtype=np.float64)
     if refs.ndim != 3 or refs.shape[2] != 58 or refs.shape[1] < 2:
@@ -140,7 +143,16 @@ def track_references(
         gen = torch.Generator().manual_seed(seed)
         rand = {**cfg.randomization, "enabled": bool(randomize)}
         floor_mu = float(sim.model.geom_friction[sim.floor_geom, 0])
-        params = sample_params(rand, n, sim.nominal_mass, cfg.physics_dt, gen, floor_mu)
+        if draw_ids is None:
+            params = sample_params(rand, n, sim.nominal_mass, cfg.physics_dt, gen, floor_mu)
+        else:
+            ids_draw = torch.as_tensor(np.asarray(draw_ids), dtype=torch.long)
+            drawn = sample_params(
+                rand, int(ids_draw.max()) + 1, sim.nominal_mass, cfg.physics_dt, gen, floor_mu
+            )
+            params = PhysicsParams(
+                **{k: getattr(drawn, k)[ids_draw] for k in PhysicsParams.__dataclass_fields__}
+            )
         ids = np.arange(n)
         physics.set_params(ids, params)
         base = base_start or BaseStart.at_rest(n)

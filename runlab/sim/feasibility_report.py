@@ -21,6 +21,7 @@ from runlab.config import ConfigError
 from runlab.datasets.errors import StoreError
 from runlab.models.checkpoint import CheckpointError
 from runlab.models.report import command_label
+from runlab.sim.balance import BalanceGains, feedback_residual, load_gains
 from runlab.sim.config import SimConfig, load_sim_config
 from runlab.sim.feasibility import (
     clip_references,
@@ -49,8 +50,10 @@ def prior_feasibility(
     randomize: tuple[bool, ...] = (False, True),
     draws: int = 4,
     seed: int = 0,
+    balance: BalanceGains | None = None,
 ) -> dict[str, Any]:
-    """The generator from its standing frame at each command, tracked with zero residual.
+    """The generator from its standing frame at each command, tracked with zero residual (with
+    ``balance``: the balance feedback in the residual's place).
 
     With randomisation, ``draws`` robots per command (the table reports their mean and worst).
     Without, one robot: the nominal run is deterministic."""
@@ -62,7 +65,8 @@ def prior_feasibility(
         k = draws if rnd else 1
         batch = np.repeat(cmd, k, axis=0)
         refs = cmg_references(generator, batch, steps, seed=seed)
-        res = track_references(cfg, refs, randomize=rnd, seed=seed)
+        feedback = None if balance is None else feedback_residual(balance, batch)
+        res = track_references(cfg, refs, randomize=rnd, seed=seed, residual=feedback)
         # drift against where the command would have taken the base by the time it fell
         want = commanded_displacement(batch, res.time_to_fall)
         res = replace(res, reference_xy=want)
@@ -155,7 +159,16 @@ def _print_table(title: str, header: list[str], rows: list[list[str]]) -> None:
     Console(width=160).print(table)
 
 
-def _load_generator(args: argparse.Namespace):
+def _balance_arg(value: str | None, cfg: SimConfig) -> BalanceGains | None:
+    if value is None:
+        return None
+    if value == "config":
+        return BalanceGains.from_dict(cfg.balance)
+    return load_gains(Path(value))
+
+
+def load_generator_arg(args: argparse.Namespace):
+    """The generator that ``--cmg`` or ``--cmg-run``/``--seed``/``--data`` name."""
     from runlab.models.checkpoint import load_generator
     from runlab.paths import data_root
 
@@ -185,6 +198,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--draws", type=positive_int, default=4, help="randomised robots per command")
     p.add_argument("--set", action=set_action("runlab.sim.config:sim_schema"), default=[],
                    help="sim override, e.g. sim.actuation.natural_frequency_hz=10")  # fmt: skip
+    p.add_argument("--balance", help="add the balance feedback: a gains TOML (from "
+                   "balance_search --out), or 'config' for assets/sim/balance.toml")  # fmt: skip
     p.add_argument("--json", help="write the result as JSON here")
     args = p.parse_args(argv)
     try:
@@ -211,10 +226,14 @@ def main(argv: list[str] | None = None) -> int:
                 ],
             )
         else:
-            gen = _load_generator(args)
-            result = prior_feasibility(gen, cfg, seconds=args.seconds, draws=args.draws)
+            gen = load_generator_arg(args)
+            balance = _balance_arg(args.balance, cfg)
+            result = prior_feasibility(
+                gen, cfg, seconds=args.seconds, draws=args.draws, balance=balance
+            )
+            what = "zero-residual" if balance is None else f"balance feedback ({args.balance})"
             _print_table(
-                f"zero-residual tracking of the CMG from standing ({result['gains']})",
+                f"{what} tracking of the CMG from standing ({result['gains']})",
                 ["command", "DR", "N", "fall s (worst)", "survived", "drift m", "err rad"],
                 [
                     [

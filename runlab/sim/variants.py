@@ -18,12 +18,17 @@ class Variant:
     # The actor sees the CMG feature [q_ref, q̇_ref] too. The paper's actor does not (it infers the
     # prior from its own joints); this switch measures what seeing it is worth.
     actor_reference: bool = False
+    # The contact-switched balance feedback of runlab/sim/balance.py is added to the prior's
+    # targets (q_target = q_ref + feedback + a); not in the paper.
+    balance: bool = False
     reward_weights: dict[str, float] = field(default_factory=dict)  # overrides by term name
     description: str = ""
 
     def __post_init__(self) -> None:
         if self.residual and not self.use_cmg:
             raise ConfigError(f"variant {self.name}: a residual needs the CMG (use_cmg = true)")
+        if self.balance and not self.residual:
+            raise ConfigError(f"variant {self.name}: balance feedback needs residual = true")
         if self.actor_reference and not self.use_cmg:
             raise ConfigError(
                 f"variant {self.name}: actor_reference needs the CMG (use_cmg = true)"
@@ -39,6 +44,7 @@ def variant_from_config(name: str, variants: dict[str, Any]) -> Variant:
         "residual",
         "asymmetric",
         "actor_reference",
+        "balance",
         "reward_weights",
         "description",
     }
