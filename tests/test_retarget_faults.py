@@ -124,7 +124,9 @@ def _wait_for_commits(store: Path, proc: subprocess.Popen, count: int, timeout: 
 def test_an_interrupted_run_keeps_its_committed_batches_and_the_rerun_finishes(
     tmp_path, small_data, how
 ):
-    source = _short_clips(small_data, tmp_path / "src" / "S01", NAMES)
+    # 3 s clips: long enough that the run cannot finish between the first commit and the signal
+    # on a loaded machine (1 s clips sometimes did, and the run exited 0 uninterrupted)
+    source = _short_clips(small_data, tmp_path / "src" / "S01", NAMES, seconds=3.0)
     data = tmp_path / "data"
     data.mkdir()
     (data / "body_models").symlink_to(small_data / "body_models")

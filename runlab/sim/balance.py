@@ -8,9 +8,10 @@ a few base-state features, with one gain table for legs in contact, one for swin
 for the waist. The gains are data (``assets/sim/balance.toml``), searched on a prior with
 ``python -m runlab.sim.balance_search``.
 
-A residual policy on top of it (the ``run_balance`` variant) starts from a prior that already
-stays up longer, so PPO refines a gait instead of first discovering balance. Deployment needs
-foot contact, which the simulator reports; a robot without foot sensors would estimate it.
+A residual policy on top of it (the ``run_balance`` variant) starts from a prior that stays up
+about twice as long at slow commands (docs/experiments/2026-12-22-balance-feedback.md has what
+it does and does not buy). Deployment needs foot contact, which the simulator reports; a robot
+without foot sensors would estimate it.
 """
 
 from __future__ import annotations
