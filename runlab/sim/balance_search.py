@@ -241,19 +241,15 @@ def main(argv: list[str] | None = None) -> int:
     from rich.table import Table
 
     from runlab.console import output_console
-    from runlab.sim.feasibility_report import load_generator_arg
+    from runlab.sim.feasibility_report import add_generator_args, load_generator_arg
 
     p = OneLineParser(
         prog="python -m runlab.sim.balance_search",
         description="Search the balance feedback's gains on a CMG (cross-entropy method).",
     )
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--cmg-run", help="train-cmg run name under <data>/runs/train-cmg")
-    src.add_argument("--cmg", help="a generator.pt file")
-    p.add_argument("--seed", type=int, default=0, help="CMG seed of --cmg-run")
+    add_generator_args(p)
     p.add_argument("--search-seed", type=int, default=0,
                    help="seed of the candidates and of the randomised draws")  # fmt: skip
-    p.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
     p.add_argument("--generations", type=positive_int, default=30)
     p.add_argument("--population", type=positive_int, default=48)
     p.add_argument("--elite", type=positive_int, default=8)

@@ -167,6 +167,17 @@ def _balance_arg(value: str | None, cfg: SimConfig) -> BalanceGains | None:
     return load_gains(Path(value))
 
 
+def add_generator_args(p: argparse.ArgumentParser) -> argparse._MutuallyExclusiveGroup:
+    """``--cmg-run`` / ``--cmg`` (one required), ``--seed`` and ``--data``: which generator;
+    returns the group so a command can add another source to it."""
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--cmg-run", help="train-cmg run name under <data>/runs/train-cmg")
+    src.add_argument("--cmg", help="a generator.pt file")
+    p.add_argument("--seed", type=int, default=0, help="CMG seed of --cmg-run")
+    p.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
+    return src
+
+
 def load_generator_arg(args: argparse.Namespace):
     """The generator that ``--cmg`` or ``--cmg-run``/``--seed``/``--data`` name."""
     from runlab.models.checkpoint import load_generator
@@ -186,13 +197,9 @@ def main(argv: list[str] | None = None) -> int:
         prog="python -m runlab.sim.feasibility_report",
         description="Zero-residual feasibility of a CMG (per command) or of a store (per clip).",
     )
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--cmg-run", help="train-cmg run name under <data>/runs/train-cmg")
-    src.add_argument("--cmg", help="a generator.pt file")
+    src = add_generator_args(p)
     src.add_argument("--store", action="store_true", help="every clip of the clip store")
-    p.add_argument("--seed", type=int, default=0, help="CMG seed of --cmg-run")
     p.add_argument("--version", help="store version (default: latest)")
-    p.add_argument("--data", help="data root (default: $RUNLAB_DATA or ./data)")
     p.add_argument("--seconds", type=positive_float,
                    help="per command (default: the episode length)")  # fmt: skip
     p.add_argument("--draws", type=positive_int, default=4, help="randomised robots per command")
