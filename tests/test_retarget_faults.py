@@ -124,17 +124,18 @@ def _wait_for_commits(store: Path, proc: subprocess.Popen, count: int, timeout: 
 def test_an_interrupted_run_keeps_its_committed_batches_and_the_rerun_finishes(
     tmp_path, small_data, how
 ):
-    # 3 s clips: long enough that the run cannot finish between the first commit and the signal
-    # on a loaded machine (1 s clips sometimes did, and the run exited 0 uninterrupted)
-    source = _short_clips(small_data, tmp_path / "src" / "S01", NAMES, seconds=3.0)
+    source = _short_clips(small_data, tmp_path / "src" / "S01", NAMES)
     data = tmp_path / "data"
     data.mkdir()
     (data / "body_models").symlink_to(small_data / "body_models")
     store = tmp_path / "store"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    # A shell runs background jobs with SIGINT ignored, and Python keeps an ignored SIGINT: give
+    # the run the default disposition a terminal's Ctrl-C meets, wherever the tests were started.
     proc = subprocess.Popen(
         _retarget_cmd(source, data, store), cwd=REPO, env=env,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     _wait_for_commits(store, proc, 1, timeout=240)
     proc.send_signal(signal.SIGKILL if how == "kill -9" else signal.SIGINT)
