@@ -3,6 +3,8 @@ errors, the search's plumbing, and the feedback in the environment's and the che
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -216,3 +218,20 @@ def test_speed_weighting_discounts_a_robot_that_does_not_go_where_it_is_told(tin
     assert weighted[1] < 0.1 * plain[1]
     with pytest.raises(ConfigError, match="speed_sigma"):
         SearchConfig.from_dict({"free": ["stance.knee.pitch"], "speed_sigma": -1})
+
+
+def test_search_command_writes_gains_that_load_back(tiny_generator, tmp_path, capsys):
+    from runlab.sim.balance import load_gains
+
+    cmg = tmp_path / "generator.pt"
+    tiny_generator.save(cmg)
+    out = tmp_path / "found" / "gains.toml"
+    args = ["--cmg", str(cmg), "--generations", "1", "--population", "3", "--elite", "1",
+            "--set", "balance.search.seconds=0.4", "--set", "balance.search.draws=1",
+            "--set", "balance.search.commands=[[0.5, 0.0, 0.0]]", "--out", str(out)]  # fmt: skip
+    assert main(args) == 0
+    assert "found gains" in capsys.readouterr().out
+    gains = load_gains(out)
+    assert gains.batch == 1 and not list(out.parent.glob("*.tmp"))
+    history = json.loads(out.with_suffix(".json").read_text())["history"]
+    assert [row["generation"] for row in history] == [0]

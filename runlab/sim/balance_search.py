@@ -237,6 +237,14 @@ def _toml_value(value: Any) -> str:
     return repr(value)
 
 
+def _write_replacing(path: Path, text: str) -> None:
+    """Write beside ``path``, then rename over it: an earlier gains file (perhaps the ``--start``
+    one) is never left half-written."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def main(argv: list[str] | None = None) -> int:
     from rich.table import Table
 
@@ -280,8 +288,9 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     raw_search = cfg.balance.get("search")
-    out.write_text(gains_toml(result.gains, raw_search))
-    out.with_suffix(".json").write_text(
+    _write_replacing(out, gains_toml(result.gains, raw_search))
+    _write_replacing(
+        out.with_suffix(".json"),
         json.dumps(
             {
                 "score_s": result.score,
@@ -293,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
                 "history": result.history,
             },
             indent=2,
-        )
+        ),
     )
     how = f"mean of {search.draws} randomised robots" if search.draws else "one nominal robot"
     table = Table(title=f"time to fall from standing, s (of {search.seconds:g}; {how})")
