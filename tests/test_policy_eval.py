@@ -101,14 +101,20 @@ def test_report_lists_every_variant_setting_with_episode_counts(evaluated):
     assert len(rows) == 2 and "| off | 4 |" in rows[0] and "| on | 4 |" in rows[1]
 
 
+@pytest.mark.parametrize("prior_gain", [0.0, 0.6])
 def test_sim2sim_player_with_onnx_matches_the_environment(
-    evaluated, tiny_generator, sim_model, tmp_path
+    evaluated, tiny_generator, sim_model, tmp_path, prior_gain
 ):
+    """Also with the prior conditioned on the measured speed: the player's filter and blend are
+    the environment's."""
+    import dataclasses
+
     from runlab.models.export import export_onnx
     from runlab.policy.evaluate import load_actor
     from runlab.policy.player import play
     from runlab.policy.rollout import policy_act_fn, run_episodes
     from runlab.sim.env import G1Env
+    from runlab.sim.prior_command import PriorSpeedFeedback
 
     _, out, _ = evaluated
     train = out.parent.parent / "train" / "run"
@@ -118,7 +124,8 @@ def test_sim2sim_player_with_onnx_matches_the_environment(
     pcfg = load_policy_config(overrides=TINY)
     steps = 15
     command = np.array([0.8, 0.0, 0.2])
-    env = G1Env(cfg, tiny_generator, pcfg.variant("run"), 1, seed=0, nthread=1, sim=sim_model)
+    variant = dataclasses.replace(pcfg.variant("run"), prior_speed_feedback=prior_gain)
+    env = G1Env(cfg, tiny_generator, variant, 1, seed=0, nthread=1, sim=sim_model)
     env.set_command_schedule(lambda s: torch.as_tensor(command, dtype=torch.float32)[None])
     actor = load_actor(train / "checkpoints" / "last.pt", env, pcfg)
     ep = run_episodes(env, policy_act_fn(actor), steps)
@@ -130,6 +137,7 @@ def test_sim2sim_player_with_onnx_matches_the_environment(
         tmp_path / "cmg.onnx",
         tiny_generator.standing.numpy().astype(np.float64),
         np.repeat(command[None], steps, 0),
+        prior_feedback=PriorSpeedFeedback(prior_gain),
     )
     n = min(res.steps, int(ep.valid[0].sum()))
     assert n >= 10

@@ -28,6 +28,8 @@ from runlab.sim.config import SimConfig
 from runlab.sim.env import lowest_foot_point
 from runlab.sim.model import SimModel, build_sim_model
 from runlab.sim.observations import ObservationInputs, actor_observation
+from runlab.sim.prior_command import PriorSpeedFeedback
+from runlab.sim.variants import variant_from_config
 
 
 @dataclass
@@ -86,8 +88,12 @@ def play(
     viewer: bool = False,
     actor_reference: bool = False,
     balance: BalanceGains | None = None,
+    prior_feedback: PriorSpeedFeedback | None = None,
 ) -> PlayerResult:
-    """Run ``len(commands)`` control steps; stops early on a fall."""
+    """Run ``len(commands)`` control steps; stops early on a fall. ``prior_feedback``
+    conditions the CMG on the measured speed as the training environment does."""
+    feedback = prior_feedback or PriorSpeedFeedback()
+    speed = np.zeros(3)  # the low-passed (vx, vy, ωz); the robot starts at rest
     m = sim.model
     d = mujoco.MjData(m)
     q_default = torch.as_tensor(sim.g1.default_qpos("default")[7:], dtype=torch.float32)
@@ -110,7 +116,11 @@ def play(
         k: [] for k in PlayerResult.__dataclass_fields__ if k not in ("steps", "fell")
     }
     handle = mujoco.viewer.launch_passive(m, d) if viewer else None
-    ref = cmg(commands[0]) if cmg else np.r_[q_default.numpy(), np.zeros(29)]
+
+    def prior_command(c: np.ndarray) -> np.ndarray:
+        return feedback.command(torch.as_tensor(c), torch.as_tensor(speed)).numpy()
+
+    ref = cmg(prior_command(commands[0])) if cmg else np.r_[q_default.numpy(), np.zeros(29)]
     fell = False
     for t in range(len(commands)):
         qpos = torch.as_tensor(d.qpos[None], dtype=torch.float32)
@@ -147,6 +157,9 @@ def play(
             0
         ].numpy()
         wz = float(-(g * d.qvel[3:6]).sum())
+        speed = feedback.filtered(
+            torch.as_tensor(speed), torch.as_tensor(np.r_[v, wz]), cfg.control_dt
+        ).numpy()
         step = {
             "qpos": d.qpos.copy(),
             "qvel": d.qvel.copy(),
@@ -163,7 +176,7 @@ def play(
             fell = True
             break
         if cmg is not None and t + 1 < len(commands):
-            ref = cmg(commands[t + 1])
+            ref = cmg(prior_command(commands[t + 1]))
     if handle is not None:
         handle.close()
     return PlayerResult(len(rec["qpos"]), fell, **{k: np.stack(v) for k, v in rec.items()})
@@ -195,6 +208,7 @@ def find_artifacts(policy_run: Path, variant: str) -> dict[str, Any]:
         "use_cmg": v.get("use_cmg", True),
         "actor_reference": v.get("actor_reference", False),
         "balance": v.get("balance", False),
+        "prior_feedback": variant_from_config(variant, pcfg["variants"]).prior_feedback,
     }
 
 
@@ -230,6 +244,7 @@ def main(argv: list[str] | None = None) -> None:
         args.viewer,
         art["actor_reference"],
         BalanceGains.from_dict(cfg.raw.get("balance")) if art["balance"] else None,
+        art["prior_feedback"],
     )
     speed = result.velocity[max(0, result.steps // 4) :, 0].mean() if result.steps else float("nan")
     print(

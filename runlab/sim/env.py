@@ -197,6 +197,8 @@ class G1Env(VecEnv):
         self.target = torch.zeros((n, NUM_JOINTS), device=dev)
         self.qd_prev = torch.zeros((n, NUM_JOINTS), device=dev)
         self.ref = torch.zeros((n, MOTION_DIM), device=dev)
+        self.prior_feedback = variant.prior_feedback
+        self.prior_speed = torch.zeros((n, 3), device=dev)  # low-passed (vx, vy, ωz) for the prior
         self.episode_sums: dict[str, torch.Tensor] = {}
         self.episode_return = torch.zeros(n, device=dev)
         self.finished: list[dict] = []  # per finished episode: return, length, fell
@@ -297,8 +299,9 @@ class G1Env(VecEnv):
         self._reset(ids)
         if self.command_schedule is not None:
             self._next_commands()
-        self._advance_reference(ids_reset=ids)
         self._state = self.physics.read(self.dev)
+        self.prior_speed = _measured_speed(_kinematics(self._state))
+        self._advance_reference(ids_reset=ids)
         self._obs = self._observe(self._state)
 
     def _reset(self, ids: torch.Tensor) -> None:
@@ -339,7 +342,11 @@ class G1Env(VecEnv):
             rest = torch.cat([self.q_default, torch.zeros_like(self.q_default)])
             self.ref[:] = rest.expand(self.num_envs, MOTION_DIM)
             return
-        self.ref = self.cmg.step(self.commands.command).clone()
+        command = self.commands.command
+        if self.prior_feedback.enabled:
+            command = self.prior_feedback.command(command, self.prior_speed)
+        self.prior_command = command  # what the generator was conditioned on
+        self.ref = self.cmg.step(command).clone()
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         a = actions.detach().to(self.dev, torch.float32).clamp(-ACTION_CLIP, ACTION_CLIP)
@@ -358,6 +365,9 @@ class G1Env(VecEnv):
         self.episode_length_buf += 1
 
         kin = _kinematics(state)
+        self.prior_speed = self.prior_feedback.filtered(
+            self.prior_speed, _measured_speed(kin), self.control_dt
+        )
         q, qd = state.qpos[:, 7:], state.qvel[:, 6:]
         qdd = (qd - self.qd_prev) / self.control_dt
         self.qd_prev = qd
@@ -412,9 +422,10 @@ class G1Env(VecEnv):
         done_ids = torch.nonzero(dones).flatten()
         self._reset(done_ids)
         self._next_commands()
-        self._advance_reference()
         if len(done_ids):
             state = self.physics.read(self.dev)
+            self.prior_speed[done_ids] = _measured_speed(_kinematics(state))[done_ids]
+        self._advance_reference()
         self._state = state
         self._obs = self._observe(state)
         return self._obs, reward, dones, extras
@@ -482,6 +493,7 @@ class G1Env(VecEnv):
         "ref",
         "episode_length_buf",
         "episode_return",
+        "prior_speed",
     )
 
     def state_dict(self) -> dict:
@@ -505,7 +517,8 @@ class G1Env(VecEnv):
     def load_state_dict(self, state: dict) -> None:
         dev = self.dev
         for name in self._BUFFERS:
-            setattr(self, name, state[name].to(dev).clone())
+            if name in state:  # states saved before a buffer existed keep its fresh value
+                setattr(self, name, state[name].to(dev).clone())
         self.episode_sums = {k: v.to(dev).clone() for k, v in state["episode_sums"].items()}
         self.params = {k: v.clone() for k, v in state["params"].items()}
         ids = np.arange(self.num_envs)
@@ -527,6 +540,11 @@ class G1Env(VecEnv):
 
     def close(self) -> None:
         self.physics.close()
+
+
+def _measured_speed(kin: dict[str, torch.Tensor]) -> torch.Tensor:
+    """(N, 3) heading-frame (vx, vy, ωz), the command's axes."""
+    return torch.cat([kin["v_heading"][:, :2], kin["wz"][:, None]], -1)
 
 
 def _kinematics(state) -> dict[str, torch.Tensor]:

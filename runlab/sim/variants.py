@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from runlab.config import ConfigError
+from runlab.sim.prior_command import PriorSpeedFeedback
 
 
 @dataclass(frozen=True)
@@ -21,6 +22,10 @@ class Variant:
     # The contact-switched balance feedback of runlab/sim/balance.py is added to the prior's
     # targets (q_target = q_ref + feedback + a); not in the paper.
     balance: bool = False
+    # The prior conditioned on command + K (measured speed − command), runlab/sim/prior_command.py
+    # (not in the paper; 0 is the paper's open-loop prior).
+    prior_speed_feedback: float = 0.0
+    prior_speed_filter_s: float = 0.1
     reward_weights: dict[str, float] = field(default_factory=dict)  # overrides by term name
     description: str = ""
 
@@ -33,6 +38,20 @@ class Variant:
             raise ConfigError(
                 f"variant {self.name}: actor_reference needs the CMG (use_cmg = true)"
             )
+        if self.prior_speed_feedback and not self.use_cmg:
+            raise ConfigError(
+                f"variant {self.name}: prior_speed_feedback needs the CMG (use_cmg = true)"
+            )
+        try:
+            _ = self.prior_feedback
+        except ConfigError as exc:
+            raise ConfigError(f"variant {self.name}: {exc}") from exc
+
+    @property
+    def prior_feedback(self) -> PriorSpeedFeedback:
+        return PriorSpeedFeedback(
+            float(self.prior_speed_feedback), float(self.prior_speed_filter_s)
+        )
 
 
 def variant_from_config(name: str, variants: dict[str, Any]) -> Variant:
@@ -45,6 +64,8 @@ def variant_from_config(name: str, variants: dict[str, Any]) -> Variant:
         "asymmetric",
         "actor_reference",
         "balance",
+        "prior_speed_feedback",
+        "prior_speed_filter_s",
         "reward_weights",
         "description",
     }
