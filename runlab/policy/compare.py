@@ -115,7 +115,10 @@ def markdown(runs: dict[str, list[dict[str, Any]]], points: int = 5) -> str:
             cells = [f"{c['mean'][i]:.2f} ± {c['std'][i]:.2f}" for i in idx]
             lines.append(f"| {v} | {int(c['seeds'][0])} | " + " | ".join(cells) + " |")
         lines.append("")
-    head = " | ".join(f"vx {lo:g}–{hi:g}" for lo, hi in BANDS)
+    head = " | ".join(  # half-open bands, the last one closed
+        f"vx [{lo:g}, {hi:g}{']' if i == len(BANDS) - 1 else ')'}"
+        for i, (lo, hi) in enumerate(BANDS)
+    )
     lines += [
         "## End-of-training check (randomisation off, fixed commands): survival",
         "",
