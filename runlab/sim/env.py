@@ -300,7 +300,8 @@ class G1Env(VecEnv):
         if self.command_schedule is not None:
             self._next_commands()
         self._state = self.physics.read(self.dev)
-        self.prior_speed = _measured_speed(_kinematics(self._state))
+        if self.prior_feedback.enabled:
+            self.prior_speed = _measured_speed(_kinematics(self._state))
         self._advance_reference(ids_reset=ids)
         self._obs = self._observe(self._state)
 
@@ -365,9 +366,10 @@ class G1Env(VecEnv):
         self.episode_length_buf += 1
 
         kin = _kinematics(state)
-        self.prior_speed = self.prior_feedback.filtered(
-            self.prior_speed, _measured_speed(kin), self.control_dt
-        )
+        if self.prior_feedback.enabled:  # kept at zero for the paper's open-loop prior
+            self.prior_speed = self.prior_feedback.filtered(
+                self.prior_speed, _measured_speed(kin), self.control_dt
+            )
         q, qd = state.qpos[:, 7:], state.qvel[:, 6:]
         qdd = (qd - self.qd_prev) / self.control_dt
         self.qd_prev = qd
@@ -424,7 +426,8 @@ class G1Env(VecEnv):
         self._next_commands()
         if len(done_ids):
             state = self.physics.read(self.dev)
-            self.prior_speed[done_ids] = _measured_speed(_kinematics(state))[done_ids]
+            if self.prior_feedback.enabled:
+                self.prior_speed[done_ids] = _measured_speed(_kinematics(state))[done_ids]
         self._advance_reference()
         self._state = state
         self._obs = self._observe(state)
