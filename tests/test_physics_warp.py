@@ -213,3 +213,25 @@ def test_graph_replay_matches_eager_launches(sim, stand, monkeypatch):
     finally:
         graph.close()
         eager.close()
+
+
+def test_a_base_wrench_moves_both_backends_alike(sim, stand):
+    # The training assist's wrench: the same push on the pelvis in the C and Warp backends.
+    n = 2
+    wrench = np.array([[60.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, -40.0, 0.0, 15.0, 0.0, 0.0]])
+    cpu, warp = CpuPhysics(sim, n, DECIMATION, nthread=1), WarpPhysics(sim, n, DECIMATION)
+    try:
+        for backend in (cpu, warp):
+            _start(backend, sim, stand, _params(friction=[1.0, 1.0]))
+            backend.set_wrench(wrench)
+        targets = np.tile(stand[sim.qpos_adr], (n, 1))
+        for _ in range(10):
+            cpu.step(targets, targets)
+            warp.step(targets, targets)
+        a, b = cpu.read(), warp.read()
+        assert float(a.qvel[0, 0]) > 0.05 and float(a.qvel[1, 1]) < -0.05  # pushed along ±x, y
+        assert (a.qpos[:, :3] - b.qpos[:, :3]).abs().max() < 1e-3
+        assert (a.qvel[:, :6] - b.qvel[:, :6]).abs().max() < 2e-2
+    finally:
+        cpu.close()
+        warp.close()

@@ -10,12 +10,13 @@ import pytest
 from runlab.policy.compare import band_survival, curve, load_runs, main
 
 
-def _run(root, seed: int, variant: str, lengths: list[float]):
+def _run(root, seed: int, variant: str, lengths: list[float], assist: float | None = None):
     d = root / f"seed{seed}" / variant
     d.mkdir(parents=True)
     hist = [
         {"iteration": i, "env_steps": (i + 1) * 100, "mean_episode_length_s": x,
-         "mean_episode_return": 2 * x, "fall_fraction": 0.5, "episodes_finished": 4}
+         "mean_episode_return": 2 * x, "fall_fraction": 0.5, "episodes_finished": 4,
+         **({} if assist is None else {"assist_scale": assist})}
         for i, x in enumerate(lengths)
     ]  # fmt: skip
     (d / "history.json").write_text(json.dumps({"history": hist}))
@@ -45,3 +46,15 @@ def test_curves_average_over_seeds_at_equal_steps(tmp_path):
 def test_no_runs_is_a_clear_error(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"history\.json"):
         load_runs([tmp_path])
+
+
+def test_the_assist_curve_shows_only_for_assisted_runs(tmp_path):
+    plain = _run(tmp_path, 0, "run", [1.0, 2.0])
+    out = tmp_path / "plain"
+    assert main([str(plain), "--out", str(out)]) == 0
+    assert "assist" not in (out / "curves.md").read_text()
+    helped = _run(tmp_path / "b", 0, "run", [1.0, 2.0], assist=0.4)
+    runs = load_runs([helped])
+    assert curve(runs["run"], "assist_scale", window=1)["mean"] == pytest.approx([0.4, 0.4])
+    assert main([str(helped), str(plain), "--out", str(tmp_path / "both")]) == 0
+    assert "training assist scale" in (tmp_path / "both" / "curves.md").read_text()

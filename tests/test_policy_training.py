@@ -73,3 +73,34 @@ def test_unknown_variant_is_a_clear_error():
 
     with pytest.raises(ConfigError, match="unknown policy variant 'nope'"):
         load_policy_config(overrides=['run_variants=["nope"]'])
+
+
+def _assisted(tmp, name, iterations, gen, sim, sim_overrides, resume=False):
+    pcfg = load_policy_config(overrides=[*TINY, f"train.iterations={iterations}"])
+    cfg = load_sim_config(["sim.assist.enabled=true", *sim_overrides])
+    train_variant(pcfg, cfg, gen, "run", tmp / name, resume=resume, sim=sim)
+    hist = json.loads((tmp / name / "history.json").read_text())["history"]
+    return [h["assist_scale"] for h in hist]
+
+
+def test_the_trainer_fades_the_assist_on_its_schedule(tmp_path, tiny_generator, sim_model):
+    torch.set_num_threads(1)
+    fade = ["sim.assist.fade_start=0.2", "sim.assist.fade_end=0.6"]
+    scales = _assisted(tmp_path, "fade", 5, tiny_generator, sim_model, fade)
+    assert scales == pytest.approx([1.0, 1.0, 0.5, 0.0, 0.0])  # iteration / 5 against the fade
+
+
+def test_the_adaptive_assist_resumes_where_it_stopped(tmp_path, tiny_generator, sim_model):
+    # Curriculum off, so the assist adapts from the first iteration: it starts at full scale,
+    # moves in steps of 0.05, and a resumed run continues with the scale it had.
+    torch.set_num_threads(1)
+    adaptive = ["sim.assist.adaptive=true", "sim.commands.curriculum.enabled=false"]
+    straight = _assisted(tmp_path, "straight", 3, tiny_generator, sim_model, adaptive)
+    _assisted(tmp_path, "split", 2, tiny_generator, sim_model, adaptive)
+    resumed = _assisted(tmp_path, "split", 3, tiny_generator, sim_model, adaptive, resume=True)
+    assert straight[0] == 1.0 and resumed == straight
+    steps = [round(abs(b - a) / 0.05, 6) for a, b in zip(straight, straight[1:])]
+    assert all(s in (0.0, 1.0) for s in steps)
+    a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
+    b = load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt")
+    torch.testing.assert_close(b["env"]["physics"], a["env"]["physics"], rtol=0, atol=0)

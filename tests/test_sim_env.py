@@ -192,6 +192,21 @@ def test_falls_terminate_and_reset_only_those_envs(tiny_generator):
     env.close()
 
 
+def test_a_fixed_schedule_survives_resets(tiny_generator, sim_model):
+    # A schedule may hand back one constant table; the random draws of a reset must not
+    # overwrite it (a second environment built on the same table would get those commands).
+    table = torch.tensor([[0.5, 0.0, 0.0], [1.0, 0.1, 0.2]])
+    kept = table.clone()
+    env = make_env(tiny_generator, sim_model, n=2)
+    env.set_command_schedule(lambda steps: table)
+    for _ in range(2):
+        env.reset_all()
+        env.step(torch.zeros((2, 29)))
+    torch.testing.assert_close(table, kept, rtol=0, atol=0)
+    torch.testing.assert_close(env.commands.command, kept)
+    env.close()
+
+
 def test_warp_backend_drives_the_same_environment(tiny_generator, sim_model):
     pytest.importorskip("mujoco_warp")
     torch.set_num_threads(1)

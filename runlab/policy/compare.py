@@ -23,6 +23,18 @@ METRICS = (
     ("mean_episode_return", "episode return (finished episodes)"),
     ("falls_per_100s", "falls per 100 env-seconds"),
 )
+ASSIST = ("assist_scale", "training assist scale (sim.assist)")
+
+
+def metrics(runs: dict[str, list[dict[str, Any]]]) -> tuple[tuple[str, str], ...]:
+    """The curves to show: the training assist's scale too when any run used it."""
+    assisted = any(
+        (r.get("assist_scale") or 0.0) > 0.0
+        for entries in runs.values()
+        for e in entries
+        for r in e["history"]
+    )
+    return (*METRICS, ASSIST) if assisted else METRICS
 
 
 def _history(path: Path, control_dt: float) -> list[dict[str, Any]]:
@@ -63,7 +75,7 @@ def curve(entries: list[dict[str, Any]], key: str, window: int = 20) -> dict[str
     n = min(len(e["history"]) for e in entries)
     values = np.full((len(entries), n), np.nan)
     for i, e in enumerate(entries):
-        raw = np.array([np.nan if r[key] is None else r[key] for r in e["history"][:n]], float)
+        raw = np.array([np.nan if r.get(key) is None else r[key] for r in e["history"][:n]])
         for t in range(n):
             seg = raw[max(0, t - window + 1) : t + 1]
             values[i, t] = np.nanmean(seg) if np.isfinite(seg).any() else np.nan
@@ -100,7 +112,7 @@ def _pm(values: list[float | None], fmt: str = ".2f") -> str:
 
 def markdown(runs: dict[str, list[dict[str, Any]]], points: int = 5) -> str:
     lines = ["# Learning curves at equal environment steps", ""]
-    for key, label in METRICS:
+    for key, label in metrics(runs):
         curves = {v: curve(e, key) for v, e in runs.items()}
         n = min(len(c["env_steps"]) for c in curves.values())
         idx = np.unique(np.linspace(n // points, n - 1, points).round().astype(int))
@@ -143,8 +155,9 @@ def plot(runs: dict[str, list[dict[str, Any]]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(5 * len(METRICS), 3.6))
-    for ax, (key, label) in zip(axes, METRICS, strict=True):
+    shown = metrics(runs)
+    fig, axes = plt.subplots(1, len(shown), figsize=(5 * len(shown), 3.6))
+    for ax, (key, label) in zip(axes, shown, strict=True):
         for v, entries in runs.items():
             c = curve(entries, key)
             ax.plot(c["env_steps"], c["mean"], label=f"{v} (N = {len(entries)})")

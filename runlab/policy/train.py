@@ -155,8 +155,26 @@ def train_variant(
         save_every = int(t["save_interval"])
         max_wall = float(t.get("max_wall_s", 0.0) or 0.0)  # 0: train all iterations
 
+        assist = env.assist  # the training assist (scale 0 throughout when it is off)
+        if assist.enabled and assist.adaptive:
+            env.assist_scale = float(state.get("assist_scale", 1.0))
+        else:
+            env.assist_scale = assist.scale(done, total)
+        seconds_per_iteration = samples * env.control_dt
+
+        def next_assist_scale(it: int, finished: list[dict]) -> float:
+            if not (assist.enabled and assist.adaptive):
+                return assist.scale(it + 1, total)
+            full_box = not env.curriculum.cfg.enabled or env.curriculum.level >= 1.0
+            if not full_box:  # the command box widens first, with full help
+                return env.assist_scale
+            falls = sum(e["fell"] for e in finished)
+            return assist.adapted(env.assist_scale, seconds_per_iteration, falls)
+
         def on_iteration(r, it: int, loss: dict, stats: dict) -> None:
             finished, env.finished = env.finished, []
+            applied, env.assist_scale = env.assist_scale, next_assist_scale(it, finished)
+            state["assist_scale"] = env.assist_scale
             totals = dict(env.totals)
             env.totals.update(reward=0.0, steps=0)
             wall = time.perf_counter() - started
@@ -177,6 +195,7 @@ def train_variant(
                         else None
                     ),
                     "command_level": env.curriculum.level,
+                    "assist_scale": applied,
                     "fall_fraction": (
                         float(np.mean([e["fell"] for e in finished])) if finished else None
                     ),

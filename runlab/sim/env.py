@@ -25,6 +25,7 @@ from runlab.models.checkpoint import Generator
 from runlab.models.inference import CMGRuntime
 from runlab.robot import match_joints
 from runlab.sim import frames
+from runlab.sim.assist import AssistConfig, assist_wrench
 from runlab.sim.balance import BalanceGains, state_feedback
 from runlab.sim.commands import CommandSampler
 from runlab.sim.config import SimConfig
@@ -40,7 +41,7 @@ from runlab.sim.rewards import (
     reward_terms,
     total_reward,
 )
-from runlab.sim.state import PhysicsParams
+from runlab.sim.state import PhysicsParams, PhysicsState
 from runlab.sim.variants import Variant
 
 ACTION_CLIP = 10.0  # raw policy outputs beyond this are clipped before scaling
@@ -147,6 +148,10 @@ class G1Env(VecEnv):
         self.upper = f32(g1.upper)
         self.action_scale = f32(self.sim.actuation.action_scale)
         self.balance = BalanceGains.from_dict(cfg.raw.get("balance")) if variant.balance else None
+        self.assist = AssistConfig.from_dict(cfg.sim.get("assist"))
+        # Set by the trainer from the assist's schedule; 0 (no assist) for every other user.
+        self.assist_scale = 0.0
+        self._assist_applied = False
         self.reward_spec = self._reward_spec()
         self.reward_dt = self.control_dt if cfg.rewards.get("dt_scale", False) else 1.0
         self.command_schedule = None
@@ -292,7 +297,9 @@ class G1Env(VecEnv):
             self.commands.tick()
         else:
             cmd = self.command_schedule(self.episode_length_buf)
-            self.commands.command = cmd.to(self.dev, torch.float32)
+            # A copy: resets draw into the sampler's tensor in place, and a schedule may return
+            # one constant table, which those draws would otherwise overwrite.
+            self.commands.command = cmd.to(self.dev, torch.float32, copy=True)
 
     def reset_all(self) -> None:
         ids = torch.arange(self.num_envs)
@@ -359,6 +366,7 @@ class G1Env(VecEnv):
                 self.balance, s.qpos, s.qvel, s.foot_contact, self.commands.command
             )
         target = torch.clamp(base + self.action_scale * a, self.lower, self.upper)
+        self._apply_assist()
         self.physics.step(target, self.target)
         self.target = target
         state = self.physics.read(self.dev)
@@ -434,6 +442,23 @@ class G1Env(VecEnv):
         return self._obs, reward, dones, extras
 
     # -- helpers --------------------------------------------------------------------------------
+    def _apply_assist(self) -> None:
+        """The training assist's wrench from the observed state (zeroed once when it ends)."""
+        if not self.assist.enabled or (self.assist_scale <= 0.0 and not self._assist_applied):
+            return
+        s = self._state
+        wrench = assist_wrench(
+            self.assist,
+            max(0.0, float(self.assist_scale)),
+            s.qpos[:, 3:7],
+            s.qvel[:, 3:6],
+            s.qvel[:, :3],
+            self.commands.command,
+            self.sim.nominal_mass,
+        )
+        self.physics.set_wrench(wrench)
+        self._assist_applied = self.assist_scale > 0.0
+
     def _bookkeeping(self, terms, reward, dones, terminated) -> dict:
         for name, value in terms.items():
             if name not in self.episode_sums:
@@ -511,6 +536,8 @@ class G1Env(VecEnv):
         out["curriculum"] = self.curriculum.state_dict()
         out["obs_actor"] = self._obs["actor"].clone()
         out["obs_critic"] = self._obs["critic"].clone()
+        # The state the policy last observed: the balance feedback and the assist act on it.
+        out["observed"] = {k: v.clone() for k, v in vars(self._state).items()}
         if self.cmg is not None:
             out["cmg_motion"] = self.cmg.motion.clone()
             out["cmg_z"] = self.cmg._z.clone()
@@ -540,6 +567,11 @@ class G1Env(VecEnv):
             {"actor": state["obs_actor"].to(dev), "critic": state["obs_critic"].to(dev)},
             batch_size=[self.num_envs],
         ).to(self.device)
+        if "observed" in state:  # older checkpoints: the state read back from the physics
+            self._state = PhysicsState(**{k: v.to(dev) for k, v in state["observed"].items()})
+        else:
+            self._state = self.physics.read(self.dev)
+        self._assist_applied = self.assist.enabled
 
     def close(self) -> None:
         self.physics.close()

@@ -12,6 +12,12 @@ def rotate_inverse(quat: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     return v - w * t + torch.cross(xyz, t, dim=-1)
 
 
+def rotate(quat: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Express vectors ``v`` (N, 3) of the frames of ``quat`` (N, 4) in the world frame."""
+    conjugate = torch.cat([quat[:, :1], -quat[:, 1:]], -1)
+    return rotate_inverse(conjugate, v)
+
+
 def yaw(quat: torch.Tensor) -> torch.Tensor:
     w, x, y, z = quat.unbind(-1)
     return torch.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))

@@ -42,6 +42,7 @@ class SimModel:
     floor_geom: int
     foot_geoms: np.ndarray  # collision geoms of the feet (their friction is randomised)
     nominal_mass: float
+    base_body: int  # the body of the free joint (the pelvis): where the training assist pushes
 
 
 def _choice(table: dict, key: str, value: str):
@@ -142,6 +143,7 @@ def build_sim_model(cfg: SimConfig) -> SimModel:
         floor_geom=floor,
         foot_geoms=foot_geoms,
         nominal_mass=float(model.body_mass.sum()),
+        base_body=int(model.jnt_bodyid[0]),
     )
 
 

@@ -69,6 +69,12 @@ class CpuPhysics:
             m.geom_friction[geoms, 0] = float(params.friction[k])
             self.delay[i] = int(params.delay_substeps[k])
 
+    def set_wrench(self, wrench) -> None:
+        """(N, 6) world-frame [force, torque] on the base body, held until changed or reset."""
+        w, b = _numpy(wrench), self.sim.base_body
+        for i, d in enumerate(self.datas):
+            d.xfrc_applied[b] = w[i]
+
     # -- state --------------------------------------------------------------------------------
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         adr = self.sim.qpos_adr

@@ -104,7 +104,15 @@ class WarpPhysics:
         d, tdev = self.data, self._torch_device
         self._t = {
             name: wp.to_torch(getattr(d, name))
-            for name in ("qpos", "qvel", "ctrl", "actuator_force", "sensordata", "qacc_warmstart")
+            for name in (
+                "qpos",
+                "qvel",
+                "ctrl",
+                "actuator_force",
+                "sensordata",
+                "qacc_warmstart",
+                "xfrc_applied",
+            )
         }
         self._t["sched"] = wp.to_torch(self._sched)
         c = torch.as_tensor(sim.foot_contact_adr, device=tdev)
@@ -148,6 +156,13 @@ class WarpPhysics:
         self.delay[ids] = _numpy(params.delay_substeps).astype(np.int64)
         use_previous = np.arange(self.decimation)[:, None] < self.delay[None, :]
         self._use_previous.copy_(torch.as_tensor(use_previous[..., None]))
+
+    def set_wrench(self, wrench) -> None:
+        """(N, 6) world-frame [force, torque] on the base body, held until changed or reset."""
+        w = self._tensor(wrench)
+        self._warp_done()
+        self._t["xfrc_applied"][:, self.sim.base_body] = w.to(self._t["xfrc_applied"].dtype)
+        self._torch_done()
 
     # -- state --------------------------------------------------------------------------------
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
