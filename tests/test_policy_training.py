@@ -3,6 +3,7 @@ untrained/trained check plumbing, at a tiny scale."""
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import pytest
@@ -99,7 +100,7 @@ def test_the_adaptive_assist_resumes_where_it_stopped(tmp_path, tiny_generator, 
     _assisted(tmp_path, "split", 2, tiny_generator, sim_model, adaptive)
     resumed = _assisted(tmp_path, "split", 3, tiny_generator, sim_model, adaptive, resume=True)
     assert straight[0] == 1.0 and resumed == straight
-    steps = [round(abs(b - a) / 0.05, 6) for a, b in zip(straight, straight[1:])]
+    steps = [round(abs(b - a) / 0.05, 6) for a, b in itertools.pairwise(straight)]
     assert all(s in (0.0, 1.0) for s in steps)
     a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
     b = load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt")
