@@ -28,9 +28,10 @@ def _source_files(ctx: StageContext) -> list[Path]:
     if not source:
         return [ctx.summary_path("fixtures")]
     root = Path(source)
+    extra = [Path(ctx.options["bvh_map"])] if ctx.options.get("bvh_map") else []
     if root.is_file():
-        return [root]
-    return sorted(p for p in root.rglob("*") if p.is_file())
+        return [root, *extra]
+    return sorted(p for p in root.rglob("*") if p.is_file()) + extra
 
 
 def _run_inputs(stage: str, option: str) -> Callable[[StageContext], list[Path]]:
@@ -81,6 +82,10 @@ def _retarget_config(ctx: StageContext) -> Any:
     from runlab.pipeline.retarget.config import load_retarget_config
 
     config = load_retarget_config(overrides=ctx.options.get("set"))
+    if ctx.options.get("bvh_map"):
+        from runlab.pipeline.sources.formats.bvh_rig import load_mapping
+
+        load_mapping(ctx.options["bvh_map"])  # a bad mapping file: one line, before any work
     store = Path(ctx.options.get("store") or store_dir(ctx.data_root))
     check_store_writable(store, load_store_config().batches.min_free_mb)
     return config
@@ -140,6 +145,10 @@ STAGES: tuple[Stage, ...] = (
             JSON,
             Option("--source", "folder (or file) of clips in any supported format"),
             Option("--body-models", "folder with SMPL-H / SMPL-X model files (default: synthetic)"),
+            Option(
+                "--bvh-map",
+                "TOML naming the body joints of a BVH rig runlab does not recognise (README)",
+            ),
             Option("--workers", "parallel worker processes (at least 1)", positive_int, 1),
             Option("--backend", "local, process or ray", BACKENDS, "process"),
             Option("--ray-address", "Ray cluster address (default: start a local instance)"),

@@ -98,7 +98,7 @@ def bvh_case(tmp_path_factory, small_data):
 
 def test_bvh_joints_equal_the_amass_joints(bvh_case):
     _, folder, model, m, _ = bvh_case
-    human = read_bvh(folder / "subject1_walk.bvh", skeleton="lafan1")
+    human = read_bvh(folder / "subject1_walk.bvh")
     amass = skeleton_motion(m, model)
     for name in ("pelvis", "left_knee", "right_ankle", "left_wrist", "head"):
         np.testing.assert_allclose(human.positions[:, human.index(name)],

@@ -486,28 +486,6 @@ def test_bvh_bad_input_names_file_and_line(tmp_path, mutate, message):
     assert message in str(err.value)
 
 
-def test_bvh_configured_rest_pose(tmp_path, monkeypatch):
-    """A skeleton whose zero pose is not a T-pose (LAFAN1's) can declare its rest rotations."""
-    import dataclasses
-
-    from runlab.pipeline.sources.formats import bvh as bvh_module
-    from runlab.pipeline.sources.formats.bvh_skeletons import skeletons
-
-    upright = dataclasses.replace(
-        skeletons()["lafan1"],
-        name="lafan1_upright",
-        rest_pose={"Hips": (90, 0, 0), "LeftUpLeg": (180, 0, 0), "RightUpLeg": (180, 0, 0)},
-    )
-    monkeypatch.setattr(bvh_module, "skeletons", lambda: {**skeletons(), upright.name: upright})
-    path = _bvh(_lafan_like(), [{}, {}], 1 / 30, tmp_path / "run1_subject2.bvh")
-    human = read_bvh(path, skeleton="lafan1_upright")
-    rest = {n: human.rest_positions[human.index(n)] for n in ("left_hip", "left_knee", "spine3")}
-    np.testing.assert_allclose(rest["left_hip"], [0, 0.10, 0], atol=1e-12)  # still facing +x
-    np.testing.assert_allclose(rest["left_knee"], [0, 0.10, -0.40], atol=1e-12)  # legs down
-    np.testing.assert_allclose(rest["spine3"], [0, 0, 0.31], atol=1e-12)  # spine up
-    assert human.meta["rest_pose"] == "configured"
-
-
 @pytest.mark.parametrize(
     ("order", "knee_offset"),
     [("Xrotation Yrotation Zrotation", (0, 0, -7)), ("Yrotation Xrotation Zrotation", (-7, 0, 0))],
@@ -542,7 +520,11 @@ def test_bvh_channel_count_mismatch_names_the_line(tmp_path):
 
 def test_bvh_unknown_skeleton_and_single_frame(tmp_path):
     odd = _node("Root", (0, 0, 0), POS + ROT, [_node("Leg", (0, -1, 0), ROT)])
-    with pytest.raises(MotionFileError, match=r"odd\.bvh: unknown BVH skeleton"):
+    with pytest.raises(
+        MotionFileError,
+        match=r"odd\.bvh: BVH skeleton not mapped: could not find "
+        r"\['pelvis', 'left_hip', 'right_hip', 'left_ankle', 'right_ankle'\]",
+    ):
         read_bvh(_bvh(odd, [{}, {}], 0.01, tmp_path / "odd.bvh"))
     with pytest.raises(MotionFileError, match=r"one\.bvh: has 1 frame"):
         read_bvh(_bvh(_cmu_like(), [{}], 0.01, tmp_path / "one.bvh"))

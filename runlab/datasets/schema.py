@@ -79,6 +79,7 @@ CLIP_COLUMNS: list[pa.Field] = [
     pa.field("scale_fit", pa.string()),  # JSON: scales per group and residuals
     pa.field("joint_names", pa.list_(pa.string())),
     pa.field("repairs", pa.string()),  # JSON: what import changed in the source motion, or null
+    pa.field("source_skeleton", pa.string()),  # JSON: the BVH rig as read (family, unit, ...)
     # Written by curation (null until a clip is curated).
     pa.field("curate_config_hash", pa.string()),
     pa.field("command_filter", pa.string()),  # how `command` was made: "raw" or the filter

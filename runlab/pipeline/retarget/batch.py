@@ -103,7 +103,10 @@ def run_retarget(
     progress: bool = True,
     retry_failed: bool = False,
     commit_every: int | None = None,
+    bvh_map: Any = None,
 ) -> dict[str, Any]:
+    """Retarget (or import) every motion file under ``source`` into the store; ``bvh_map`` (a
+    ``bvh_rig.RigMapping``) names the joints of BVH files whose rig is not recognised."""
     source = Path(source)
     if not source.exists():
         raise FileNotFoundError(f"retarget source {source} does not exist")
@@ -128,12 +131,14 @@ def run_retarget(
             cid = f"{cid}_{path.suffix.lstrip('.').lower()}"
         sha = file_sha256(path)
         models = model_label if kind == "amass" else None
+        if kind == "bvh" and bvh_map is not None:
+            models = bvh_map.key
         known = done.get(cid)
         if known and known.inputs == (sha, cfg_hash, models) and (known.ok or not retry_failed):
             up_to_date.append(cid)
             continue
         jobs.append(ClipJob(path, cid, sha, kind, config.raw, body_models, body_models_synthetic,
-                            models))  # fmt: skip
+                            models, bvh_map if kind == "bvh" else None))  # fmt: skip
     if jobs:
         from runlab.pipeline.retarget.ik import check_ik_config
 
@@ -416,6 +421,7 @@ def _summary(source, store, version, found, up_to_date, stored, skipped, workers
                 "looks_like": classes.get(r["clip_id"]),
                 "scale_fit": r.get("scale_fit"),
                 "repairs": r.get("repairs"),
+                "source_skeleton": r.get("source_skeleton"),
                 **{k: round(v, 3) for k, v in (r.get("metrics") or {}).items()},
             }
             for r in rows

@@ -32,6 +32,7 @@ class ClipJob:
     body_models_synthetic: bool
     # AMASS clips: "<folder or synthetic>#<fingerprint of the model files>", part of the skip key
     body_model_key: str | None = None
+    bvh_map: Any = None  # a bvh_rig.RigMapping (retarget --bvh-map), for BVH clips
 
 
 @dataclass
@@ -77,12 +78,26 @@ def _human_skeleton(job: ClipJob, fps: float):
     from runlab.pipeline.sources.formats.bvh import read_bvh
     from runlab.pipeline.sources.human_skeleton import resample_skeleton
 
-    raw_bvh = read_bvh(job.path)
+    raw_bvh = read_bvh(job.path, job.bvh_map)
+    _require_body_joints(job, raw_bvh)
     skeleton = resample_skeleton(raw_bvh, fps)
     _checks.require_resampled_frames(
         job.path, raw_bvh.n_frames, raw_bvh.fps, skeleton.n_frames, fps
     )
     return skeleton
+
+
+def _require_body_joints(job: ClipJob, human) -> None:
+    """Every human joint the body map and the foot contacts use, before any IK: one line."""
+    from runlab.pipeline.retarget.config import config_from_raw
+    from runlab.pipeline.sources.formats.bvh_rig import not_mapped
+
+    config = config_from_raw(job.config_raw)
+    needed = [b.human for b in config.bodies] + [f"{s}_{j}" for s in ("left", "right")
+                                                  for j in ("ankle", "foot")]  # fmt: skip
+    missing = [n for n in dict.fromkeys(needed) if n not in human.joint_names]
+    if missing:
+        raise not_mapped(job.path, list(human.meta.get("bvh_joint_names", [])), missing)
 
 
 def _robot_columns(result_motion, kin, contact) -> dict[str, np.ndarray]:
@@ -180,6 +195,8 @@ def _retarget(job: ClipJob, config, g1, fps: float):
         "source_format": human.source_format,
         "scale_fit": result.scale.as_dict(),
     }
+    if "rig" in human.meta:
+        meta["source_skeleton"] = json.dumps(human.meta["rig"], sort_keys=True)
     return columns, meta, result.metrics
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     )
     from runlab.pipeline.retarget.config import load_retarget_config
     from runlab.pipeline.sources.body_model import resolve_body_model_folder
+    from runlab.pipeline.sources.formats.bvh_rig import load_mapping
 
     opts = ctx.options
     config = load_retarget_config(overrides=opts.get("set"))  # checked before any work
@@ -58,6 +60,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
             ray_address=opts.get("ray_address"),
             retry_failed=bool(opts.get("retry_failed")),
             commit_every=opts.get("commit_every"),
+            bvh_map=load_mapping(opts["bvh_map"]) if opts.get("bvh_map") else None,
         )
     except (BatchFailed, CommitFailed, RetargetInterrupted) as exc:
         raise StageFailed(str(exc)) from None
@@ -100,6 +103,26 @@ def per_clip_table(clips: list[dict[str, Any]]) -> Table:
         cells = [fmt.format(c[m]) if c.get(m) is not None else "-" for m, _, fmt in CLIP_COLUMNS]
         table.add_row(str(c["clip_id"]).rsplit("/", 1)[-1], str(c.get("looks_like") or "-"),
                       *cells)  # fmt: skip
+    return table
+
+
+def rig_table(clips: list[dict[str, Any]]) -> Table | None:
+    """How each BVH clip's skeleton was read: a wrong guess shows here before anyone trains."""
+    rows = [(c["clip_id"], json.loads(c["source_skeleton"])) for c in clips
+            if c.get("source_skeleton")]  # fmt: skip
+    if not rows:
+        return None
+    table = Table(title="BVH skeletons as read (runlab/pipeline/sources/formats/bvh_rig.py)")
+    for col in ("clip", "rig", "namespace", "unit", "up", "rest pose", "joints mapped"):
+        table.add_column(col)
+    for cid, rig in rows:
+        mapped = rig.get("mapped", {})
+        optional = [j for j in ("spine1", "spine2", "neck", "head", "left_collar",
+                                "right_collar") if j not in mapped]  # fmt: skip
+        extent = f"{len(mapped)}" + (f" (no {', '.join(optional)})" if optional else "")
+        table.add_row(str(cid).rsplit("/", 1)[-1], rig.get("rig", "?"), rig.get("prefix") or "-",
+                      f"{rig.get('unit')} ({rig.get('unit_to_m'):g} m)", rig.get("up_axis", "?"),
+                      rig.get("rest_pose", "?"), extent)  # fmt: skip
     return table
 
 
@@ -147,6 +170,9 @@ def render(summary: dict[str, Any]):
                 f"[yellow]not locomotion[/yellow] (curate rejects class other): "
                 f"{', '.join(others[:8])}{more}"
             )
+    rigs = rig_table(summary.get("clips", []))
+    if rigs is not None:
+        parts.append(rigs)
     repaired = [(c["clip_id"], c["repairs"]) for c in summary.get("clips", []) if c.get("repairs")]
     if repaired:
         listing = ", ".join(f"{cid} {rep}" for cid, rep in repaired[:8])

@@ -98,6 +98,10 @@ def canonical_tpose(
         if name == "spine3" and {"left_collar", "right_collar", "neck"} <= index.keys():
             # A branch point: the neck fixes the up axis, the collars the twist about it.
             lateral = turn[j] @ (pos[index["left_collar"]] - pos[index["right_collar"]])
+            shoulders = ("left_shoulder", "right_shoulder")
+            if np.linalg.norm(lateral) < 1e-9 and set(shoulders) <= index.keys():
+                # collars that start at one point (Biovision rigs): the shoulders' line
+                lateral = turn[j] @ (pos[index[shoulders[0]]] - pos[index[shoulders[1]]])
             up = turn[j] @ (pos[index["neck"]] - pos[j])
             turn[j] = _frame(lateral, up) @ turn[j]
             continue

@@ -1,4 +1,4 @@
-"""BVH (LAFAN1, CMU) to HumanSkeletonMotion: forward kinematics, then runlab's world frame.
+"""BVH to HumanSkeletonMotion: the rig recognised, forward kinematics, then runlab's world frame.
 
 Conventions resolved here:
 
@@ -7,17 +7,21 @@ Conventions resolved here:
 - Position channels *replace* the matching OFFSET component as the joint's local translation
   (LAFAN1 stores the bone offset in the position channels of every joint, and its root OFFSET is
   a position, not zero, so adding the two would double it). The rest pose uses the OFFSETs.
-- Rest pose: every rotation zero (unless the skeleton's config gives a ``rest_pose``), root at
-  the origin.
-- World frame: BVH is y up. ``Y_UP_TO_Z_UP`` (a +90 degree turn about x) takes +y to +z; then a turn
-  about z makes the rest pose face +x, the heading being (left hip - right hip) x up. Lengths go
-  to metres by the skeleton's ``unit_to_m``. One rotation ``world_from_bvh`` (in meta) is applied
-  to the whole clip: positions p -> A p, joint orientations R -> A R (joint frames keep their BVH
-  axes, as AMASS orientations keep SMPL's; ``rest_rotations`` are in the same convention).
+- Rest pose: every rotation zero, root at the origin (whatever pose that is: T, A or LAFAN1's
+  bones along +x; the scale fit turns bones onto a canonical T-pose by their directions).
+- World frame: the up axis the rig recognition found (BVH's usual +y: ``Y_UP_TO_Z_UP``, a +90
+  degree turn about x) is turned to +z; then a turn about z makes the rest pose face +x, the
+  heading being (left hip - right hip) x up. Lengths go to metres by the recognised unit. One
+  rotation ``world_from_bvh`` (in meta) is applied to the whole clip: positions p -> A p, joint
+  orientations R -> A R (joint frames keep their BVH axes, as AMASS orientations keep SMPL's;
+  ``rest_rotations`` are in the same convention).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -25,13 +29,7 @@ import numpy as np
 from runlab.pipeline.errors import MotionFileError
 from runlab.pipeline.sources.formats import _checks
 from runlab.pipeline.sources.formats.bvh_parse import BvhFile, parse_bvh
-from runlab.pipeline.sources.formats.bvh_skeletons import (
-    CONFIG,
-    REQUIRED_TARGETS,
-    BvhSkeleton,
-    detect_skeleton,
-    skeletons,
-)
+from runlab.pipeline.sources.formats.bvh_rig import Rig, RigMapping, recognise
 from runlab.pipeline.sources.human_skeleton import HumanSkeletonMotion
 
 FORMAT = "bvh"
@@ -86,23 +84,13 @@ def forward_kinematics(
     return pos, rot
 
 
-def _rest_frame(bvh: BvhFile, skeleton: BvhSkeleton) -> np.ndarray:
-    """A channel row that puts the skeleton in its rest pose (zero unless configured)."""
-    row = np.zeros((1, bvh.frames.shape[1]))
-    by_name = {j.name: j for j in bvh.joints}
-    for name, angles in skeleton.rest_pose.items():
-        joint = by_name.get(name)
-        rotations = (
-            [c for c, ch in enumerate(joint.channels) if ch.endswith("rotation")] if joint else []
-        )
-        if joint is None or len(rotations) != 3:
-            raise MotionFileError(
-                bvh.path, None, f"{CONFIG} [{skeleton.name}.rest_pose] names {name!r}, which the "
-                "file lacks or which has no three rotation channels",
-            )  # fmt: skip
-        for c, angle in zip(rotations, angles, strict=True):
-            row[0, joint.first_column + c] = angle
-    return row
+def _up_to_z(axis: str) -> np.ndarray:
+    """The rotation taking the file's up axis (``+y``, ``-z``, ...) to runlab's +z."""
+    from runlab.pipeline.sources.tpose import _align
+
+    a = np.zeros(3)
+    a["xyz".index(axis[1])] = 1.0 if axis[0] == "+" else -1.0
+    return _align(a, np.array([0.0, 0.0, 1.0]))
 
 
 def _heading_alignment(path: Path, rest_pos: np.ndarray, left: int, right: int) -> np.ndarray:
@@ -116,81 +104,65 @@ def _heading_alignment(path: Path, rest_pos: np.ndarray, left: int, right: int) 
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _skeleton_for(bvh: BvhFile, name: str | None) -> BvhSkeleton:
-    known = skeletons()
-    if name is not None:
-        if name not in known:
-            raise ValueError(f"unknown BVH skeleton {name!r}; {CONFIG} defines {sorted(known)}")
-        skel = known[name]
-    else:
-        found = detect_skeleton(bvh.names)
-        if found is None:
-            raise MotionFileError(
-                bvh.path, None, f"unknown BVH skeleton: none of {sorted(known)} in {CONFIG} "
-                f"matches its joints ({', '.join(bvh.names[:8])}, ...); add it there or pass "
-                "skeleton=",
-            )  # fmt: skip
-        skel = found
-    # Mapped joints beyond these may be absent (a variant without hands still reads); whatever
-    # needs them then fails on HumanSkeletonMotion.index, which names the file and the joint.
-    missing = [s for s in map(skel.source_joint, REQUIRED_TARGETS) if s not in bvh.names]
-    if missing:
-        raise MotionFileError(
-            bvh.path, None, f"skeleton {skel.name!r}: the file lacks {missing}, which it needs"
-        )
-    return skel
-
-
 def _snap_fps(frame_time: float) -> float:
     fps = 1.0 / frame_time
     nearest = round(fps)
     return float(nearest) if nearest > 0 and abs(fps - nearest) <= FPS_SNAP * fps else fps
 
 
-def _joint_names(bvh: BvhFile, skeleton: BvhSkeleton) -> tuple[str, ...]:
-    names = tuple(skeleton.names.get(n, n) for n in bvh.names)
-    if len(set(names)) != len(names):
-        clash = sorted({n for n in names if names.count(n) > 1})
-        raise MotionFileError(
-            bvh.path, None, f"joint names clash after mapping to SMPL names: {clash}"
-        )
-    return names
+def _subject(bvh: BvhFile, rig: Rig) -> str:
+    """The rig family's subject pattern on the file name; else the folder and the skeleton's
+    bone lengths, so that files of one actor share a scale fit and two rigs never do."""
+    pattern = rig.subject_pattern
+    match = re.search(pattern, bvh.path.stem) if pattern else None
+    if match and match.groups():
+        return match.group(1)
+    index = {j.name: i for i, j in enumerate(bvh.joints)}
+    bones = sorted(
+        (joint, [round(float(x) * rig.unit_to_m, 3) for x in bvh.joints[index[name]].offset])
+        for name, joint in rig.names.items()
+    )
+    digest = hashlib.sha256(json.dumps(bones).encode()).hexdigest()[:6]
+    return f"{bvh.path.parent.name}#{digest}"
 
 
-def read_bvh(path: str | Path, skeleton: str | None = None) -> HumanSkeletonMotion:
-    """Read a BVH clip; ``skeleton`` names an entry of the config, else it is detected."""
+def read_bvh(path: str | Path, mapping: RigMapping | None = None) -> HumanSkeletonMotion:
+    """Read a BVH clip; its rig is recognised (``bvh_rig``), or named by ``mapping``."""
     bvh = parse_bvh(path)
     _checks.require_frames(bvh.path, None, len(bvh.frames))
-    skel = _skeleton_for(bvh, skeleton)
+    rig = recognise(bvh, mapping)
     parents = np.array([j.parent for j in bvh.joints])
-    names = _joint_names(bvh, skel)
+    names = tuple(rig.names.get(n, n) for n in bvh.names)
 
-    rest_rot_local, rest_trans = local_transforms(bvh, _rest_frame(bvh, skel), use_positions=False)
+    rest_rot_local, rest_trans = local_transforms(bvh, bvh.frames[:1] * 0.0, use_positions=False)
     rest_trans[:, parents < 0] = 0.0  # root at the origin
     rest_pos, rest_rot = forward_kinematics(parents, rest_rot_local, rest_trans)
-    rest_pos_up = rest_pos[0] * skel.unit_to_m @ Y_UP_TO_Z_UP.T
-    left = bvh.names.index(skel.source_joint("left_hip"))
-    right = bvh.names.index(skel.source_joint("right_hip"))
-    world = _heading_alignment(bvh.path, rest_pos_up, left, right) @ Y_UP_TO_Z_UP
+    up = _up_to_z(rig.up_axis)
+    rest_pos_up = rest_pos[0] * rig.unit_to_m @ up.T
+    by_joint = {v: k for k, v in rig.names.items()}
+    left = bvh.names.index(by_joint["left_hip"])
+    right = bvh.names.index(by_joint["right_hip"])
+    world = _heading_alignment(bvh.path, rest_pos_up, left, right) @ up
 
     pos, rot = forward_kinematics(parents, *local_transforms(bvh, bvh.frames))
     return HumanSkeletonMotion(
         source=bvh.path,
         source_format=FORMAT,
-        subject=skel.subject(bvh.path),
+        subject=_subject(bvh, rig),
         fps=_checks.frame_rate(bvh.path, "Frame Time", _snap_fps(bvh.frame_time)),
         joint_names=names,
         parents=parents,
-        positions=pos * skel.unit_to_m @ world.T,
+        positions=pos * rig.unit_to_m @ world.T,
         rotations=world @ rot,
-        rest_positions=rest_pos[0] * skel.unit_to_m @ world.T,
+        rest_positions=rest_pos[0] * rig.unit_to_m @ world.T,
         rest_rotations=world @ rest_rot[0],
         meta={
-            "skeleton": skel.name,
-            "unit_to_m": skel.unit_to_m,
+            "skeleton": rig.family,
+            "rig": rig.describe(),
+            "unit_to_m": rig.unit_to_m,
             "frame_time": bvh.frame_time,
             "world_from_bvh": world.tolist(),
             "bvh_joint_names": list(bvh.names),
-            "rest_pose": "configured" if skel.rest_pose else "zero",
+            "rest_pose": rig.rest_pose,
         },
     )
