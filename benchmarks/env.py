@@ -1,16 +1,26 @@
-"""Environment throughput (docs/metrics.md "Throughput"): G1 environment steps per second with the
-CMG in the loop, next to raw ``mj_step`` steps per second of the same model from the same states
-in the same run, per core; and PPO samples per second of the small training config.
+"""Policy-sample throughput against the physics limit (docs/metrics.md "Throughput").
 
-    python benchmarks/env.py [--envs 64] [--steps 200] [--threads 1] [--checkpoint generator.pt]
-                             [--ppo-iterations 5] [--json out.json]
+Three numbers, each next to raw MuJoCo stepping of exactly the same states in the same run:
 
-Without ``--checkpoint`` the CMG is a random-weight network of the configured size (the cost of a
-step does not depend on the weights). The raw number replays exactly the states the environment
-visited (robots standing, walking, falling and being reset cost different amounts of physics), so
-the ratio ``env / raw physics`` (in control steps; one control step = ``decimation`` physics
-steps) is the share of time the environment spends in physics: the goal is ≥ 0.8. Each side is
-the best of two passes.
+* ``env``: G1 environment steps/s with the CMG in the loop and a zero residual, against replaying
+  the states that run visited through ``mujoco.batch`` (``raw``) and through a plain Python loop
+  of ``mj_step`` over one ``MjData`` per environment on a thread pool (``raw_loop``, how MuJoCo is
+  usually driven from Python).
+* ``ppo``: PPO samples/s of a real training run (``runlab.policy.train.train_variant`` on the
+  policy config, default ``assets/policy.toml``), per iteration, collection and update included.
+  After every iteration the physics of that iteration is replayed raw, so each iteration's ratio
+  compares like with like on the machine's speed of that moment (on a shared machine the speed
+  drifts by tens of percent over minutes). Goal: samples/s >= 0.7 x raw control steps/s.
+* ``breakdown``: where a PPO iteration's time goes (physics, the rest of the environment step,
+  policy inference and rollout storage, the update).
+
+The raw limit is the faster of ``raw`` and ``raw_loop``; ratios are medians over iterations (the
+first, which includes start-up, is skipped). Without ``--checkpoint`` the CMG is a random-weight
+network of the configured size (a step costs the same whatever the weights).
+
+    python benchmarks/env.py [--envs N] [--threads 2] [--checkpoint generator.pt]
+                             [--steps 100] [--ppo-iterations 6] [--set sim.key=value]
+                             [--policy-set section.key=value] [--json out.json]
 """
 
 from __future__ import annotations
@@ -19,154 +29,298 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import sys
 import tempfile
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import mujoco  # noqa: E402
+import mujoco.batch  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from runlab.control import command_box  # noqa: E402
 from runlab.models.checkpoint import Generator, load_generator  # noqa: E402
-from runlab.sim.config import load_sim_config  # noqa: E402
+from runlab.sim.config import SimConfig, load_sim_config  # noqa: E402
 from runlab.sim.env import G1Env  # noqa: E402
-from runlab.sim.model import build_sim_model  # noqa: E402
+from runlab.sim.physics_cpu import CpuPhysics  # noqa: E402
 from runlab.sim.variants import Variant  # noqa: E402
 
+GOAL_PPO_RATIO = 0.7
+Recording = list[tuple[np.ndarray, np.ndarray]]
 
-def random_generator() -> Generator:
+
+def random_generator(cfg: SimConfig) -> Generator:
+    """A CMG of the configured size with random weights, trained on nothing, whose command
+    scale covers the simulator's command box (the environment checks that it does)."""
     from runlab.models.cmg import CMG
     from runlab.models.config import load_cmg_config
     from runlab.models.normalization import Normalizer
     from runlab.robot import load_g1
 
-    cfg = load_cmg_config("cmg.toml")
+    model_cfg = load_cmg_config("cmg.toml")
     q0 = load_g1().default_qpos("default")[7:]
     rng = np.random.default_rng(0)
     motion = np.c_[q0 + rng.normal(0, 0.05, (500, 29)), rng.normal(0, 0.3, (500, 29))]
-    norm = Normalizer.fit(motion, rng.uniform([0, -0.3, -0.5], [2.5, 0.3, 0.5], (500, 3)))
+    lo, hi = command_box(cfg.sim["commands"])
+    norm = Normalizer.fit(motion, rng.uniform(lo, hi, (500, 3)), box_min=lo, box_max=hi)
     standing = torch.as_tensor(np.r_[q0, np.zeros(29)], dtype=torch.float32)
-    return Generator(CMG(cfg.model).eval(), norm, standing, {"store_version": None})
+    return Generator(CMG(model_cfg.model).eval(), norm, standing, {"store_version": None})
 
 
-def record_workload(env: G1Env, snapshot: dict, steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The (integration state, joint targets) of every environment before each control step of
-    the env run from ``snapshot`` (the env is deterministic, so the timed run repeats it)."""
-    env.load_state_dict(snapshot)
-    zero = torch.zeros((env.num_envs, 29))
-    work = []
-    for _ in range(steps):
-        state = env.physics.get_state()
+class RawReplay:
+    """Replays recorded (state, controls) pairs of a :class:`CpuPhysics` with nothing else in
+    the loop: through ``mujoco.batch`` and through a Python ``mj_step`` loop, same models."""
+
+    def __init__(self, physics: CpuPhysics, threads: int):
+        src = physics.batch
+        self.decimation = physics.decimation
+        self.batch = mujoco.batch.Batch(physics.sim.model, physics.num_envs, threads)
+        for name, values in physics.fields.items():
+            self.batch.expand(name)[:] = values
+        self.models = [src.get_model(i) for i in range(physics.num_envs)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        self.threads = threads
+        self._pool = ThreadPoolExecutor(threads) if threads > 1 else None
+        n = physics.num_envs
+        self._chunks = [list(range(i, n, threads)) for i in range(threads)]
+
+    def batch_rate(self, work: Recording) -> float:
+        elapsed = 0.0
+        for state, control in work:
+            self.batch.state[:] = state
+            start = time.perf_counter()
+            self.batch.rollout(self.decimation, control, record=())
+            elapsed += time.perf_counter() - start
+        return len(work) * len(self.models) / elapsed
+
+    def loop_rate(self, work: Recording) -> float:
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+
+        def run(ids, control):
+            for i in ids:
+                m, d = self.models[i], self.datas[i]
+                for k in range(self.decimation):
+                    d.ctrl[:] = control[i, k]
+                    mujoco.mj_step(m, d)
+
+        elapsed = 0.0
+        for state, control in work:
+            for i, (m, d) in enumerate(zip(self.models, self.datas, strict=True)):
+                mujoco.mj_setState(m, d, state[i], spec)
+            start = time.perf_counter()
+            if self._pool is None:
+                run(range(len(self.datas)), control)
+            else:
+                list(self._pool.map(run, self._chunks, [control] * len(self._chunks)))
+            elapsed += time.perf_counter() - start
+        return len(work) * len(self.models) / elapsed
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+
+
+def env_benchmark(cfg: SimConfig, gen: Generator, envs: int, threads: int, steps: int) -> dict:
+    env = G1Env(cfg, gen, Variant("run"), envs, seed=0, nthread=threads)
+    zero = torch.zeros((envs, 29))
+    for _ in range(20):  # leave the exact spawn state: some envs fall and reset, as in training
         env.step(zero)
-        work.append((state, env.target.double().numpy().copy()))
-    return work
-
-
-def raw_physics(env: G1Env, work, threads: int) -> float:
-    """Plain ``mj_step`` (decimation steps per control step) from exactly the states the env
-    visited, with the same targets; only the stepping is timed."""
-    models = env.physics.models
-    datas = [mujoco.MjData(m) for m in models]
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    n = env.physics.decimation
-    chunks = [list(range(i, len(datas), threads)) for i in range(threads)]
-
-    def run(ids):
-        for i in ids:
-            mujoco.mj_step(models[i], datas[i], nstep=n)
-
-    pool = ThreadPoolExecutor(threads) if threads > 1 else None
-    elapsed = 0.0
-    for state, targets in work:
-        for i, (m, d) in enumerate(zip(models, datas, strict=True)):
-            mujoco.mj_setState(m, d, state[i], spec)
-            d.ctrl[:] = targets[i]
+    snap = env.state_dict()
+    physics = env.physics
+    assert isinstance(physics, CpuPhysics)
+    work: Recording = []
+    physics.recorder = work
+    for _ in range(steps):
+        env.step(zero)
+    physics.recorder = None
+    replay = RawReplay(physics, threads)
+    rates: dict[str, list[float]] = {"env": [], "raw": [], "raw_loop": []}
+    for _ in range(2):  # interleaved passes; best of each
+        env.load_state_dict(snap)
         start = time.perf_counter()
-        if pool:
-            list(pool.map(run, chunks))
+        for _ in range(steps):
+            env.step(zero)
+        rates["env"].append(envs * steps / (time.perf_counter() - start))
+        rates["raw"].append(replay.batch_rate(work))
+        rates["raw_loop"].append(replay.loop_rate(work))
+    replay.close()
+    env.close()
+    best = {k: max(v) for k, v in rates.items()}
+    limit = max(best["raw"], best["raw_loop"])
+    return {
+        "env_steps_per_s": best["env"],
+        "raw_control_steps_per_s": best["raw"],
+        "raw_loop_control_steps_per_s": best["raw_loop"],
+        "ratio_env_to_raw": best["env"] / limit,
+    }
+
+
+class PPOProbe:
+    """Iteration callback for ``train_variant``: times each iteration, records its physics and
+    replays it raw before the next one starts (the replay is not part of any iteration's time)."""
+
+    def __init__(self, threads: int, overlap: bool):
+        self.threads = threads
+        self.overlap = overlap
+        self.rows: list[dict[str, float]] = []
+        self.replay: RawReplay | None = None
+        self.work: Recording = []
+        self._mark = time.perf_counter()
+        self._phase = {"physics": 0.0, "env": 0.0, "update": 0.0}
+        self._installed = False
+
+    def _install(self, runner) -> None:
+        env, alg = runner.env, runner.alg
+        phase = self._phase
+        physics_step, env_step, update = env.physics.step, env.step, alg.update
+
+        def timed(name, fn):
+            def wrapper(*args, **kwargs):
+                start = time.perf_counter()
+                try:
+                    return fn(*args, **kwargs)
+                finally:
+                    phase[name] += time.perf_counter() - start
+
+            return wrapper
+
+        env.physics.step = timed("physics", physics_step)
+        env.step = timed("env", env_step)
+        alg.update = timed("update", update)
+        env.physics.recorder = self.work
+        self.replay = RawReplay(env.physics, self.threads)
+        self._installed = True
+
+    def __call__(self, runner, it: int, loss: dict, stats: dict) -> None:
+        wall = time.perf_counter() - self._mark
+        if not self._installed:  # the first iteration: start-up, not timed
+            self._install(runner)
         else:
-            run(range(len(datas)))
-        elapsed += time.perf_counter() - start
-    if pool:
-        pool.shutdown()
-    return len(datas) * len(work) / elapsed
+            samples = runner.env.num_envs * runner.cfg["num_steps_per_env"]
+            assert self.replay is not None
+            raw = self.replay.batch_rate(self.work)
+            raw_loop = self.replay.loop_rate(self.work)
+            p = self._phase
+            self.rows.append(
+                {
+                    "samples_per_s": samples / wall,
+                    "raw_control_steps_per_s": raw,
+                    "raw_loop_control_steps_per_s": raw_loop,
+                    "ratio": samples / wall / max(raw, raw_loop),
+                    "physics_s": p["physics"],
+                    "env_other_s": p["env"] - p["physics"],
+                    "update_s": p["update"],
+                    # overlapped updates run beside the collection, not in the iteration's time
+                    "policy_and_storage_s": wall
+                    - p["env"]
+                    - (0.0 if self.overlap else p["update"]),
+                    "wall_s": wall,
+                }
+            )
+        self.work.clear()
+        for k in self._phase:
+            self._phase[k] = 0.0
+        self._mark = time.perf_counter()
+
+    def summary(self) -> dict[str, Any]:
+        if not self.rows:
+            raise SystemExit("--ppo-iterations must be at least 2 (the first is start-up)")
+
+        def med(key: str) -> float:
+            return statistics.median(r[key] for r in self.rows)
+
+        wall = med("wall_s")
+        shares = (
+            "physics",
+            "env_other",
+            "policy_and_storage",
+            *(() if self.overlap else ("update",)),
+        )
+        return {
+            "iterations_timed": len(self.rows),
+            "samples_per_s": med("samples_per_s"),
+            "raw_control_steps_per_s": med("raw_control_steps_per_s"),
+            "raw_loop_control_steps_per_s": med("raw_loop_control_steps_per_s"),
+            "ratio_ppo_to_raw": med("ratio"),
+            "ratio_range": [min(r["ratio"] for r in self.rows), max(r["ratio"] for r in self.rows)],
+            "goal_ratio": GOAL_PPO_RATIO,
+            "steps_per_hour": med("samples_per_s") * 3600.0,
+            "overlap": self.overlap,
+            # shares of an iteration's wall time; with overlap the update runs beside it and is
+            # given as its own time against the iteration's
+            "breakdown_share": {k: med(f"{k}_s") / wall for k in shares},
+            **({"update_beside_collection_share": med("update_s") / wall} if self.overlap else {}),
+            "per_iteration": self.rows,
+        }
 
 
-def env_steps(env: G1Env, snapshot_state: dict, steps: int) -> float:
-    env.load_state_dict(snapshot_state)
-    zero = torch.zeros((env.num_envs, 29))
-    start = time.perf_counter()
-    for _ in range(steps):
-        env.step(zero)
-    return env.num_envs * steps / (time.perf_counter() - start)
-
-
-def ppo_samples(gen: Generator, sim, cfg, iterations: int, envs: int, threads: int) -> dict:
+def ppo_benchmark(
+    gen: Generator, cfg: SimConfig, envs: int | None, threads: int, iterations: int, sets: list
+) -> dict:
     from runlab.policy.config import load_policy_config
     from runlab.policy.train import train_variant
 
-    pcfg = load_policy_config(
-        overrides=[
-            f"train.iterations={iterations}",
-            f"env.num_envs={envs}",
-            f"env.threads={threads}",
-            "train.baseline_episodes=2",
-            "train.baseline_episode_s=0.2",
-        ]
-    )
+    overrides = [
+        f"train.iterations={iterations}",
+        f"env.threads={threads}",
+        "env.backend=cpu",
+        "train.baseline_episodes=2",
+        "train.baseline_episode_s=0.2",
+        *([f"env.num_envs={envs}"] if envs else []),
+        *sets,
+    ]
+    pcfg = load_policy_config(overrides=overrides)
+    probe = PPOProbe(threads, bool(pcfg.train.get("overlap", False)))
     with tempfile.TemporaryDirectory() as tmp:
-        r = train_variant(pcfg, cfg, gen, "run", Path(tmp), sim=sim)
-    return {"samples_per_s": r["samples_per_s"], "env_steps": r["env_steps"], "wall_s": r["wall_s"]}
+        train_variant(pcfg, cfg, gen, "run", Path(tmp), on_iteration=probe)
+    if probe.replay is not None:
+        probe.replay.close()
+    net = pcfg.raw["actor"]
+    return {
+        "num_envs": int(pcfg.env["num_envs"]),
+        "steps_per_env": int(pcfg.raw["runner"]["num_steps_per_env"]),
+        "actor": {
+            k: net.get(k)
+            for k in ("class_name", "rnn_type", "rnn_hidden_dim", "rnn_num_layers", "hidden_dims")
+        },
+        "overrides": overrides,
+        **probe.summary(),
+    }
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--envs", type=int, default=64)
-    ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument(
-        "--torch-threads", type=int, default=1, help="torch threads while stepping (as in training)"
-    )
-    ap.add_argument("--checkpoint", type=Path)
-    ap.add_argument("--ppo-iterations", type=int, default=5)
+    ap.add_argument("--envs", type=int, help="environments (default: the policy config's)")
+    ap.add_argument("--steps", type=int, default=100, help="control steps of the env pass")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--checkpoint", type=Path, help="a generator.pt (default: random weights)")
+    ap.add_argument("--ppo-iterations", type=int, default=6, help="0: skip the PPO part")
+    ap.add_argument("--set", action="append", default=[], help="simulator override")
+    ap.add_argument("--policy-set", action="append", default=[], help="policy config override")
     ap.add_argument("--json", type=Path)
-    ap.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        help="simulator override, e.g. --set sim.episode.gait_start.fraction=0",
-    )
-    args = ap.parse_args()
-    torch.set_num_threads(args.torch_threads)
-    gen = load_generator(args.checkpoint) if args.checkpoint else random_generator()
+    args = ap.parse_args(argv)
+    from runlab.policy.config import load_policy_config
+
+    torch.set_num_threads(1)
     cfg = load_sim_config(args.set)
-    sim = build_sim_model(cfg)
-    env = G1Env(cfg, gen, Variant("run"), args.envs, seed=0, nthread=args.threads, sim=sim)
-    for _ in range(20):  # leave the exact spawn state: some envs fall and reset, as in training
-        env.step(torch.zeros((args.envs, 29)))
-    snap = env.state_dict()
-    work = record_workload(env, snap, args.steps)
-    ours = max(env_steps(env, snap, args.steps) for _ in range(2))
-    raw_best = max(raw_physics(env, work, args.threads) for _ in range(2))
-    env.close()
-    result = {
-        "envs": args.envs,
+    gen = load_generator(args.checkpoint) if args.checkpoint else random_generator(cfg)
+    envs = args.envs or int(load_policy_config(overrides=args.policy_set).env["num_envs"])
+    result: dict[str, Any] = {
+        "envs": envs,
         "threads": args.threads,
-        "torch_threads": torch.get_num_threads(),
+        "checkpoint": str(args.checkpoint) if args.checkpoint else "random weights",
         "control_steps": args.steps,
         "decimation": cfg.decimation,
-        "raw_physics_control_steps_per_s": raw_best,
-        "raw_physics_mj_steps_per_s": raw_best * cfg.decimation,
-        "env_steps_per_s": ours,
-        "env_steps_per_s_per_core": ours / args.threads,
-        "ratio_env_to_raw": ours / raw_best,
-        "goal_ratio": 0.8,
-        "overrides": args.set,
+        "contacts": {k: cfg.sim["contacts"][k] for k in ("feet", "floor")},
+        "sim_overrides": args.set,
+        "env": env_benchmark(cfg, gen, envs, args.threads, args.steps),
         "machine": {
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
@@ -175,10 +329,14 @@ def main() -> None:
         },
     }
     if args.ppo_iterations > 0:
-        result["ppo"] = ppo_samples(gen, sim, cfg, args.ppo_iterations, args.envs, args.threads)
-    print(json.dumps(result, indent=2))
+        result["ppo"] = ppo_benchmark(
+            gen, cfg, args.envs, args.threads, args.ppo_iterations, args.policy_set
+        )
+    text = json.dumps(result, indent=2)
+    print(text)
     if args.json:
-        args.json.write_text(json.dumps(result, indent=2) + "\n")
+        args.json.write_text(text + "\n")
+    return result
 
 
 if __name__ == "__main__":

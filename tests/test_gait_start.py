@@ -68,8 +68,8 @@ def test_training_resets_start_on_the_priors_gait_with_the_commanded_velocity(
     np.testing.assert_allclose(qvel[:, :2], cmd[:, :2].numpy(), atol=1e-6)
     np.testing.assert_allclose(qvel[:, 5], cmd[:, 2].numpy(), atol=1e-6)
     margin = float(env.cfg["sim"]["episode"]["spawn_height_margin"])
-    for i, d in enumerate(env.physics.datas):
-        low = lowest_foot_point(env.physics.models[i], d, env.sim.foot_geoms)
+    for i in range(env.num_envs):
+        low = lowest_foot_point(env.physics.model(i), env.physics.data(i), env.sim.foot_geoms)
         assert low == pytest.approx(margin, abs=1e-6)  # feet on the floor whatever the phase
     env.close()
 

@@ -32,6 +32,10 @@ def test_the_shipped_profiles_name_real_stages_options_and_keys():
     assert small["train-cmg"]["seeds"] == "0"
     assert any(s.startswith("train.iterations=") for s in small["train-policy"]["set"])
     assert workflow._profile(StageContext(Path("unused"), {"profile": "full"})) == {}
+    long = workflow._profile(StageContext(Path("unused"), {"profile": "long"}))
+    assert long["train-policy"]["resume"] is True  # an interrupted overnight run continues
+    steps = 4070 * 256 * 24  # iterations x environments x steps per environment
+    assert "train.iterations=4070" in long["train-policy"]["set"] and steps >= 25_000_000
 
 
 def _profile_file(tmp_path: Path, body: str, monkeypatch) -> None:
@@ -61,5 +65,5 @@ def test_a_bad_profile_is_refused_before_anything_runs(tmp_path, monkeypatch, bo
 
 
 def test_an_unknown_profile_names_the_known_ones():
-    with pytest.raises(ConfigError, match=r"known: \['full', 'small'\]"):
+    with pytest.raises(ConfigError, match=r"known: \['full', 'long', 'small'\]"):
         runlab.profiles.profile_options("nope", {})

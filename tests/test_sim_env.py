@@ -131,7 +131,7 @@ def test_latency_delays_the_new_target_by_the_sampled_physics_steps(
     phys.step(new, old)
     got = phys.read().qpos.numpy()[0]
     # by hand: `delay` physics steps on the old target, the rest on the new one
-    m = phys.models[0]
+    m = phys.model(0)
     d = mujoco.MjData(m)
     d.qpos[:] = q0
     for k in range(4):
@@ -154,8 +154,9 @@ def test_sampled_latency_covers_zero_to_four_physics_steps():
 
 def test_randomised_parameters_reach_the_per_env_models(tiny_generator, sim_model):
     env = make_env(tiny_generator, sim_model, n=4, cfg=load_sim_config())
-    kp = [m.actuator_gainprm[0, 0] for m in env.physics.models]
-    mass = [m.body_mass.sum() for m in env.physics.models]
+    models = [env.physics.model(i) for i in range(env.num_envs)]
+    kp = [m.actuator_gainprm[0, 0] for m in models]
+    mass = [m.body_mass.sum() for m in models]
     assert len(set(np.round(kp, 6))) == 4 and all(25.0 <= x <= 35.0 for x in mass)
     torch.testing.assert_close(
         torch.tensor(kp, dtype=torch.float32),

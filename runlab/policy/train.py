@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,8 @@ from runlab.models.checkpoint import Generator
 from runlab.policy.checkpoint import load_checkpoint, restore, save_checkpoint
 from runlab.policy.config import PolicyConfig
 from runlab.policy.export import export_policy
+from runlab.policy.overlap import learn_overlapped
+from runlab.policy.progress import training_status
 from runlab.policy.rollout import policy_act_fn, run_episodes
 from runlab.sim.config import SimConfig
 from runlab.sim.env import G1Env
@@ -93,7 +96,10 @@ def train_variant(
     resume: bool = False,
     progress: Progress | None = None,
     sim: SimModel | None = None,
+    on_iteration: Callable[[Any, int, dict, dict], None] | None = None,
 ) -> dict[str, Any]:
+    """Train (or resume) one variant; ``on_iteration(runner, it, loss, stats)`` is called after
+    each iteration's own bookkeeping (benchmarks time and replay iterations through it)."""
     from rsl_rl.runners import OnPolicyRunner
 
     variant = pcfg.variant(variant_name)
@@ -171,7 +177,19 @@ def train_variant(
             falls = sum(e["fell"] for e in finished)
             return assist.adapted(env.assist_scale, seconds_per_iteration, falls)
 
-        def on_iteration(r, it: int, loss: dict, stats: dict) -> None:
+        decisions: dict[int, tuple[bool, bool]] = {}
+
+        def checkpoint_decision(it: int) -> tuple[bool, bool]:
+            """(checkpoint after iteration ``it``, wall-time budget spent), decided once: the
+            overlapped runner asks before its callbacks so it can learn the batch first."""
+            if it not in decisions:
+                out_of_time = max_wall > 0 and time.perf_counter() - started >= max_wall
+                due = (it + 1) % save_every == 0 or it + 1 == total or out_of_time
+                decisions.clear()
+                decisions[it] = (due, out_of_time)
+            return decisions[it]
+
+        def record_iteration(r, it: int, loss: dict, stats: dict) -> None:
             finished, env.finished = env.finished, []
             applied, env.assist_scale = env.assist_scale, next_assist_scale(it, finished)
             state["assist_scale"] = env.assist_scale
@@ -202,25 +220,37 @@ def train_variant(
                     "loss": {k: float(v) for k, v in loss.items()},
                 }
             )
-            out_of_time = max_wall > 0 and wall >= max_wall
-            if (it + 1) % save_every == 0 or it + 1 == total or out_of_time:
+            due, out_of_time = checkpoint_decision(it)
+            if due:
                 save_checkpoint(ckpt, r, env, {"variant": variant_name})
                 _write_json(history_path, state)
             if progress is not None and task is not None:
-                progress.update(task, completed=it + 1)
+                status = training_status(state["history"], seconds_per_iteration)
+                progress.update(task, completed=it + 1, status=status)
             if out_of_time:
                 raise WallTimeReached(f"{wall:.0f} s")
 
-        runner.iteration_callbacks.append(on_iteration)
-        _split_threads(
-            runner,
-            resolve_threads(int(t["torch_threads"])),
-            resolve_threads(int(envc.get("collect_torch_threads", 1))),
-        )
+        runner.iteration_callbacks.append(record_iteration)
+        if on_iteration is not None:
+            runner.iteration_callbacks.append(on_iteration)
+        overlap = bool(t.get("overlap", False))
+        if overlap:  # two Python threads share the cores: one torch thread each
+            torch.set_num_threads(1)
+        else:
+            _split_threads(
+                runner,
+                resolve_threads(int(t["torch_threads"])),
+                resolve_threads(int(envc.get("collect_torch_threads", 1))),
+            )
         if total > done:
             try:
                 with contextlib.redirect_stdout(log):
-                    runner.learn(total - done)
+                    if overlap:
+                        learn_overlapped(
+                            runner, total - done, lambda it: checkpoint_decision(it)[0]
+                        )
+                    else:
+                        runner.learn(total - done)
             except WallTimeReached:
                 pass
         if state["history"]:  # fewer than planned when the wall-time budget ran out

@@ -18,6 +18,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, Ti
 from rich.table import Table
 
 from runlab.paths import runs_dir
+from runlab.policy.progress import StatusColumn
 from runlab.stages import StageContext, provenance
 
 
@@ -74,6 +75,7 @@ def progress_bar() -> Progress:
         TextColumn("{task.completed}/{task.total}"),
         TimeElapsedColumn(),
         TimeRemainingColumn(),
+        StatusColumn(),
         console=Console(stderr=True),
         transient=True,
     )

@@ -72,6 +72,7 @@ def build_spec(cfg: SimConfig) -> tuple[mujoco.MjSpec, JointActuation]:
         for geom in spec.geoms:
             if geom.contype or geom.conaffinity:  # collides with the floor, never with itself
                 geom.contype, geom.conaffinity = 0, 1
+    _apply_contact_model(spec, sim["feet"]["bodies"], sim.get("contacts", {}))
     spec.worldbody.add_geom(
         name=FLOOR,
         type=mujoco.mjtGeom.mjGEOM_PLANE,
@@ -108,6 +109,76 @@ def build_spec(cfg: SimConfig) -> tuple[mujoco.MjSpec, JointActuation]:
             objname=site,
         )
     return spec, act
+
+
+FOOT_MODELS = ("capsules", "points")
+FLOOR_CONTACTS = ("all", "feet")
+
+
+def _apply_contact_model(spec: mujoco.MjSpec, feet: list[str], cfg: dict) -> None:
+    """The soles' collision geometry and which geoms touch the floor (``[contacts]``).
+
+    ``feet = "points"`` replaces each sole's capsules by spheres at the corners of their support
+    polygon (one contact each instead of two per capsule); ``floor = "feet"`` leaves only the
+    soles colliding, as a feet-only training scene does (a fall ends the episode before a knee
+    or hand would land).
+    """
+    feet_model = cfg.get("feet", "capsules")
+    floor = cfg.get("floor", "all")
+    if feet_model not in FOOT_MODELS:
+        raise ConfigError(f"sim contacts.feet {feet_model!r} is not one of {list(FOOT_MODELS)}")
+    if floor not in FLOOR_CONTACTS:
+        raise ConfigError(f"sim contacts.floor {floor!r} is not one of {list(FLOOR_CONTACTS)}")
+    bodies = {b.name: b for b in spec.bodies}
+    missing = [name for name in feet if name not in bodies]
+    if missing:
+        raise ConfigError(f"sim feet.bodies: no body named {missing} in the model")
+    foot_bodies = {bodies[name] for name in feet}
+
+    def colliding(geom) -> bool:
+        return bool(geom.contype or geom.conaffinity)
+
+    if floor == "feet":
+        for geom in spec.geoms:
+            if colliding(geom) and geom.parent not in foot_bodies and geom.parent != spec.worldbody:
+                geom.contype = geom.conaffinity = 0
+    if feet_model == "capsules":
+        return
+    points = np.asarray(cfg.get("foot_points", []), dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) < 3:
+        raise ConfigError(
+            "sim contacts.foot_points must list at least three [x, y, z] sole points "
+            f"(foot body frame), got shape {points.shape}"
+        )
+    mirrored = points * [1.0, -1.0, 1.0]
+    if not all(np.abs(points - p).max(1).min() < 1e-9 for p in mirrored):
+        raise ConfigError(
+            "sim contacts.foot_points must be symmetric about the foot's x axis (one set "
+            "serves both feet): add the mirror image of each point"
+        )
+    radius = float(cfg.get("foot_point_radius", 0.0))
+    if radius <= 0:
+        raise ConfigError(f"sim contacts.foot_point_radius must be positive, got {radius}")
+    for name in feet:
+        body = bodies[name]
+        old = [g for g in body.geoms if colliding(g)]
+        if not old:
+            raise ConfigError(f"sim contacts: foot body {name!r} has no collision geoms")
+        template = old[0]
+        contype, conaffinity = template.contype, template.conaffinity
+        friction, condim = list(template.friction), template.condim
+        for geom in old:
+            spec.delete(geom)
+        for k, (x, y, z) in enumerate(points):
+            sphere = body.add_geom(
+                name=f"{name}_sole{k}",
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[radius, 0, 0],
+                pos=[x, y, z],
+            )
+            sphere.contype, sphere.conaffinity = contype, conaffinity
+            sphere.friction, sphere.condim = friction, condim
+            sphere.group = template.group
 
 
 def build_sim_model(cfg: SimConfig) -> SimModel:

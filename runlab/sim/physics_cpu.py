@@ -1,23 +1,37 @@
-"""C MuJoCo backend: one MjModel + MjData per environment, stepped by a thread pool.
+"""C MuJoCo backend: every environment is one simulation of a ``mujoco.batch.Batch``.
 
-``mj_step`` releases the GIL, so threads step disjoint environment chunks in parallel with no
-copies; each environment keeps its own model so randomised parameters are per environment, and
-its own data so warm starts and contacts carry over between control steps exactly as in a plain
-MuJoCo loop (the sim2sim player runs this same class with one environment).
+The batch keeps each environment's integration state (qpos, qvel, warm start, controls, applied
+forces) as a row of one array and steps all rows on a C++ thread pool, so no Python runs per
+environment on the hot path: a control step is one call, and reading the state back is a few
+array copies. Randomised parameters are the batch's per-simulation model fields, so each
+environment still runs its own masses, gains and frictions. Results are bit-identical to a
+loop of ``mj_step`` over one ``MjData`` per environment (tests/test_physics_cpu.py checks it);
+the sim2sim player runs this same class with one environment.
 """
 
 from __future__ import annotations
 
-import copy
 import os
-from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
+import mujoco.batch
 import numpy as np
 import torch
 
 from runlab.sim.model import SimModel
 from runlab.sim.state import PhysicsParams, PhysicsState
+
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+# The model fields the randomiser writes (nothing derived is recomputed: no mj_setConst, as in
+# the Warp backend, so both simulate the same randomised model).
+_EXPANDED = (
+    "body_mass",
+    "body_inertia",
+    "actuator_gainprm",
+    "actuator_biasprm",
+    "dof_frictionloss",
+    "geom_friction",
+)
 
 
 def _numpy(x) -> np.ndarray:
@@ -32,101 +46,97 @@ class CpuPhysics:
         self.num_envs = num_envs
         self.decimation = decimation
         base = sim.model
-        self.models = [copy.copy(base) for _ in range(num_envs)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
         self.nthread = max(1, min(nthread or os.cpu_count() or 1, num_envs))
-        self._pool = ThreadPoolExecutor(self.nthread) if self.nthread > 1 else None
-        self._chunks = [list(range(i, num_envs, self.nthread)) for i in range(self.nthread)]
+        self.batch = mujoco.batch.Batch(base, num_envs, self.nthread)
+        if self.batch.nstate != mujoco.mj_stateSize(base, _STATE):
+            raise RuntimeError("mujoco.batch rows are not mjSTATE_INTEGRATION states")
+        self.fields = {name: self.batch.expand(name) for name in _EXPANDED}
         self._nominal = {
             "mass": base.body_mass.copy(),
             "inertia": base.body_inertia.copy(),
             "gain": base.actuator_gainprm[:, 0].copy(),
-            "bias1": base.actuator_biasprm[:, 1].copy(),
             "bias2": base.actuator_biasprm[:, 2].copy(),
             "frictionloss": base.dof_frictionloss.copy(),
-            "friction": base.geom_friction[:, 0].copy(),
         }
+        self._friction_geoms = np.append(sim.foot_geoms, sim.floor_geom)
         self.delay = np.zeros(num_envs, dtype=np.int64)
-        nq, nv, nu = base.nq, base.nv, base.nu
-        self._qpos = np.zeros((num_envs, nq))
-        self._qvel = np.zeros((num_envs, nv))
-        self._tau = np.zeros((num_envs, nu))
-        self._sens = np.zeros((num_envs, base.nsensordata))
+        b = self.batch
+        self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        self._xfrc = b.bind("xfrc_applied")
+        self._force, self._sens = b.bind("actuator_force"), b.bind("sensordata")
+        self._control = np.zeros((num_envs, decimation, base.nu))
+        self._substep = np.arange(decimation)[None, :, None]
+        # When a list: every step appends (state before it, its per-substep controls), so a
+        # benchmark can replay exactly the physics a run did (benchmarks/env.py).
+        self.recorder: list[tuple[np.ndarray, np.ndarray]] | None = None
+        self.batch.forward()  # outputs (actuator force, sensors) of the model's default state
 
     # -- parameters ---------------------------------------------------------------------------
     def set_params(self, env_ids: np.ndarray, params: PhysicsParams) -> None:
-        nom = self._nominal
-        geoms = np.append(self.sim.foot_geoms, self.sim.floor_geom)
-        for k, i in enumerate(np.asarray(env_ids)):
-            m = self.models[i]
-            m.body_mass[:] = nom["mass"] * float(params.mass_scale[k])
-            m.body_inertia[:] = nom["inertia"] * float(params.mass_scale[k])
-            kp = nom["gain"] * float(params.kp_scale[k])
-            m.actuator_gainprm[:, 0] = kp
-            m.actuator_biasprm[:, 1] = -kp
-            m.actuator_biasprm[:, 2] = nom["bias2"] * float(params.kd_scale[k])
-            m.dof_frictionloss[:] = nom["frictionloss"] * float(params.motor_friction_scale[k])
-            m.geom_friction[geoms, 0] = float(params.friction[k])
-            self.delay[i] = int(params.delay_substeps[k])
+        ids = np.asarray(env_ids, dtype=np.int64)
+        nom, f = self._nominal, self.fields
+
+        def col(x) -> np.ndarray:
+            return _numpy(x).reshape(-1, 1)
+
+        mass = col(params.mass_scale)
+        f["body_mass"][ids] = nom["mass"] * mass
+        f["body_inertia"][ids] = nom["inertia"] * mass[:, :, None]
+        kp = nom["gain"] * col(params.kp_scale)
+        f["actuator_gainprm"][ids, :, 0] = kp
+        f["actuator_biasprm"][ids, :, 1] = -kp
+        f["actuator_biasprm"][ids, :, 2] = nom["bias2"] * col(params.kd_scale)
+        f["dof_frictionloss"][ids] = nom["frictionloss"] * col(params.motor_friction_scale)
+        cells = np.ix_(ids, self._friction_geoms, np.array([0]))
+        f["geom_friction"][cells] = col(params.friction)[:, :, None]
+        self.delay[ids] = _numpy(params.delay_substeps).astype(np.int64)
+
+    def model(self, env: int) -> mujoco.MjModel:
+        """A copy of environment ``env``'s model, its randomised parameters included."""
+        return self.batch.get_model(env)
+
+    def data(self, env: int) -> mujoco.MjData:
+        """Environment ``env``'s state as an ``MjData``, kinematics computed (for inspection)."""
+        m = self.model(env)
+        d = self.batch.get_data(env)
+        mujoco.mj_forward(m, d)
+        return d
 
     def set_wrench(self, wrench) -> None:
         """(N, 6) world-frame [force, torque] on the base body, held until changed or reset."""
-        w, b = _numpy(wrench), self.sim.base_body
-        for i, d in enumerate(self.datas):
-            d.xfrc_applied[b] = w[i]
+        self._xfrc[:, self.sim.base_body] = _numpy(wrench)
 
     # -- state --------------------------------------------------------------------------------
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
-        adr = self.sim.qpos_adr
-        for k, i in enumerate(np.asarray(env_ids)):
-            m, d = self.models[i], self.datas[i]
-            mujoco.mj_resetData(m, d)
-            d.qpos[:] = qpos[k]
-            d.qvel[:] = qvel[k]
-            d.ctrl[:] = qpos[k][adr]
-            mujoco.mj_forward(m, d)
+        ids = np.asarray(env_ids, dtype=np.int64)
+        if len(ids) == 0:
+            return
+        b = self.batch
+        b.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
+        self._qpos[ids] = qpos
+        self._qvel[ids] = qvel
+        self._ctrl[ids] = np.asarray(qpos)[:, self.sim.qpos_adr]
+        b.forward(ids)
 
     def get_state(self) -> np.ndarray:
         """Every environment's integration state (qpos, qvel, act, warm start, ctrl, ...)."""
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        size = mujoco.mj_stateSize(self.sim.model, spec)
-        out = np.zeros((self.num_envs, size))
-        for i, (m, d) in enumerate(zip(self.models, self.datas, strict=True)):
-            mujoco.mj_getState(m, d, out[i], spec)
-        return out
+        return self.batch.state.copy()
 
     def restore_state(self, state: np.ndarray) -> None:
         """Inverse of :meth:`get_state`; the next step continues bit for bit."""
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        for i, (m, d) in enumerate(zip(self.models, self.datas, strict=True)):
-            mujoco.mj_setState(m, d, np.asarray(state[i], dtype=np.float64), spec)
+        self.batch.state[:] = np.asarray(state, dtype=np.float64)
 
     def step(self, targets, previous) -> None:
         """Advance every environment one control step: the first ``delay`` physics steps still
         see ``previous`` targets (control latency), the rest see ``targets``."""
-        targets, previous = _numpy(targets), _numpy(previous)
-        if self._pool is None:
-            self._step_chunk(range(self.num_envs), targets, previous)
-        else:
-            list(self._pool.map(lambda c: self._step_chunk(c, targets, previous), self._chunks))
-
-    def _step_chunk(self, ids, targets: np.ndarray, previous: np.ndarray) -> None:
-        n = self.decimation
-        for i in ids:
-            m, d, k = self.models[i], self.datas[i], min(int(self.delay[i]), n)
-            if k:
-                d.ctrl[:] = previous[i]
-                mujoco.mj_step(m, d, nstep=k)
-            if k < n:
-                d.ctrl[:] = targets[i]
-                mujoco.mj_step(m, d, nstep=n - k)
+        late = self._substep < self.delay[:, None, None]
+        np.copyto(self._control, _numpy(targets)[:, None, :])
+        np.copyto(self._control, _numpy(previous)[:, None, :], where=late)
+        if self.recorder is not None:
+            self.recorder.append((self.batch.state.copy(), self._control.copy()))
+        self.batch.rollout(self.decimation, self._control, record=())
 
     def read(self, device: torch.device | str = "cpu") -> PhysicsState:
-        for i, d in enumerate(self.datas):
-            self._qpos[i] = d.qpos
-            self._qvel[i] = d.qvel
-            self._tau[i] = d.actuator_force
-            self._sens[i] = d.sensordata
         c, v = self.sim.foot_contact_adr, self.sim.foot_vel_adr
         sens = self._sens
         contact = np.stack([sens[:, a] for a in c], axis=1) > 0.5
@@ -134,18 +144,16 @@ class CpuPhysics:
         vel = np.stack([sens[:, a : a + 3] for a in v], axis=1)
 
         def t(x: np.ndarray) -> torch.Tensor:
-            return torch.as_tensor(x, dtype=torch.float32, device=device).clone()
+            return torch.from_numpy(np.array(x, dtype=np.float32)).to(device)
 
         return PhysicsState(
             qpos=t(self._qpos),
             qvel=t(self._qvel),
-            joint_torque=t(self._tau),
+            joint_torque=t(self._force),
             foot_contact=torch.as_tensor(contact, device=device),
             foot_force=t(force),
             foot_vel=t(vel),
         )
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        """Nothing to release early: the batch's threads go with it."""
