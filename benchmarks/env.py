@@ -46,7 +46,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from runlab.control import command_box  # noqa: E402
-from runlab.models.checkpoint import Generator, load_generator  # noqa: E402
+from runlab.models.checkpoint import Generator, load_generator, random_generator  # noqa: E402
 from runlab.sim.config import SimConfig, load_sim_config  # noqa: E402
 from runlab.sim.env import G1Env  # noqa: E402
 from runlab.sim.physics_cpu import CpuPhysics  # noqa: E402
@@ -54,24 +54,6 @@ from runlab.sim.variants import Variant  # noqa: E402
 
 GOAL_PPO_RATIO = 0.7
 Recording = list[tuple[np.ndarray, np.ndarray]]
-
-
-def random_generator(cfg: SimConfig) -> Generator:
-    """A CMG of the configured size with random weights, trained on nothing, whose command
-    scale covers the simulator's command box (the environment checks that it does)."""
-    from runlab.models.cmg import CMG
-    from runlab.models.config import load_cmg_config
-    from runlab.models.normalization import Normalizer
-    from runlab.robot import load_g1
-
-    model_cfg = load_cmg_config("cmg.toml")
-    q0 = load_g1().default_qpos("default")[7:]
-    rng = np.random.default_rng(0)
-    motion = np.c_[q0 + rng.normal(0, 0.05, (500, 29)), rng.normal(0, 0.3, (500, 29))]
-    lo, hi = command_box(cfg.sim["commands"])
-    norm = Normalizer.fit(motion, rng.uniform(lo, hi, (500, 3)), box_min=lo, box_max=hi)
-    standing = torch.as_tensor(np.r_[q0, np.zeros(29)], dtype=torch.float32)
-    return Generator(CMG(model_cfg.model).eval(), norm, standing, {"store_version": None})
 
 
 class RawReplay:
@@ -166,9 +148,8 @@ class PPOProbe:
     """Iteration callback for ``train_variant``: times each iteration, records its physics and
     replays it raw before the next one starts (the replay is not part of any iteration's time)."""
 
-    def __init__(self, threads: int, overlap: bool):
+    def __init__(self, threads: int):
         self.threads = threads
-        self.overlap = overlap
         self.rows: list[dict[str, float]] = []
         self.replay: RawReplay | None = None
         self.work: Recording = []
@@ -204,30 +185,29 @@ class PPOProbe:
             self._install(runner)
         else:
             samples = runner.env.num_envs * runner.cfg["num_steps_per_env"]
-            assert self.replay is not None
-            raw = self.replay.batch_rate(self.work)
-            raw_loop = self.replay.loop_rate(self.work)
             p = self._phase
-            self.rows.append(
-                {
-                    "samples_per_s": samples / wall,
-                    "raw_control_steps_per_s": raw,
-                    "raw_loop_control_steps_per_s": raw_loop,
-                    "ratio": samples / wall / max(raw, raw_loop),
-                    "physics_s": p["physics"],
-                    "env_other_s": p["env"] - p["physics"],
-                    "update_s": p["update"],
-                    # overlapped updates run beside the collection, not in the iteration's time
-                    "policy_and_storage_s": wall
-                    - p["env"]
-                    - (0.0 if self.overlap else p["update"]),
-                    "wall_s": wall,
-                }
-            )
+            row = {
+                "samples_per_s": samples / wall,
+                "physics_s": p["physics"],
+                "env_other_s": p["env"] - p["physics"],
+                "update_s": p["update"],
+                "policy_and_storage_s": wall - p["env"] - p["update"],
+                "wall_s": wall,
+            }
+            self.rows.append({**row, **self._raw(self.work, row["samples_per_s"])})
         self.work.clear()
         for k in self._phase:
             self._phase[k] = 0.0
         self._mark = time.perf_counter()
+
+    def _raw(self, work: Recording, samples_per_s: float) -> dict[str, float]:
+        assert self.replay is not None
+        raw, raw_loop = self.replay.batch_rate(work), self.replay.loop_rate(work)
+        return {
+            "raw_control_steps_per_s": raw,
+            "raw_loop_control_steps_per_s": raw_loop,
+            "ratio": samples_per_s / max(raw, raw_loop),
+        }
 
     def summary(self) -> dict[str, Any]:
         if not self.rows:
@@ -237,12 +217,6 @@ class PPOProbe:
             return statistics.median(r[key] for r in self.rows)
 
         wall = med("wall_s")
-        shares = (
-            "physics",
-            "env_other",
-            "policy_and_storage",
-            *(() if self.overlap else ("update",)),
-        )
         return {
             "iterations_timed": len(self.rows),
             "samples_per_s": med("samples_per_s"),
@@ -252,11 +226,10 @@ class PPOProbe:
             "ratio_range": [min(r["ratio"] for r in self.rows), max(r["ratio"] for r in self.rows)],
             "goal_ratio": GOAL_PPO_RATIO,
             "steps_per_hour": med("samples_per_s") * 3600.0,
-            "overlap": self.overlap,
-            # shares of an iteration's wall time; with overlap the update runs beside it and is
-            # given as its own time against the iteration's
-            "breakdown_share": {k: med(f"{k}_s") / wall for k in shares},
-            **({"update_beside_collection_share": med("update_s") / wall} if self.overlap else {}),
+            "breakdown_share": {
+                k: med(f"{k}_s") / wall
+                for k in ("physics", "env_other", "policy_and_storage", "update")
+            },
             "per_iteration": self.rows,
         }
 
@@ -277,7 +250,7 @@ def ppo_benchmark(
         *sets,
     ]
     pcfg = load_policy_config(overrides=overrides)
-    probe = PPOProbe(threads, bool(pcfg.train.get("overlap", False)))
+    probe = PPOProbe(threads)
     with tempfile.TemporaryDirectory() as tmp:
         train_variant(pcfg, cfg, gen, "run", Path(tmp), on_iteration=probe)
     if probe.replay is not None:
@@ -310,7 +283,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     cfg = load_sim_config(args.set)
-    gen = load_generator(args.checkpoint) if args.checkpoint else random_generator(cfg)
+    gen = (
+        load_generator(args.checkpoint)
+        if args.checkpoint
+        else random_generator(*command_box(cfg.sim["commands"]))
+    )
     envs = args.envs or int(load_policy_config(overrides=args.policy_set).env["num_envs"])
     result: dict[str, Any] = {
         "envs": envs,

@@ -26,17 +26,9 @@ TINY = [
 ]  # fmt: skip
 
 
-@pytest.mark.parametrize(("with_checkpoint", "overlap"), [(False, False), (True, True)])
-def test_env_benchmark_reports_ppo_against_raw_physics(
-    tmp_path, tiny_generator, with_checkpoint, overlap
-):
-    args = [
-        *TINY,
-        "--json",
-        str(tmp_path / "out.json"),
-        "--policy-set",
-        f"train.overlap={str(overlap).lower()}",
-    ]
+@pytest.mark.parametrize("with_checkpoint", [False, True])
+def test_env_benchmark_reports_ppo_against_raw_physics(tmp_path, tiny_generator, with_checkpoint):
+    args = [*TINY, "--json", str(tmp_path / "out.json")]
     if with_checkpoint:
         path = tmp_path / "generator.pt"
         tiny_generator.save(path)
@@ -51,7 +43,23 @@ def test_env_benchmark_reports_ppo_against_raw_physics(
     assert 0 < ppo["ratio_ppo_to_raw"] < 1.5
     assert ppo["steps_per_hour"] == pytest.approx(3600 * ppo["samples_per_s"])
     shares = ppo["breakdown_share"]
-    parts = {"physics", "env_other", "policy_and_storage"} | (set() if overlap else {"update"})
-    assert set(shares) == parts and ppo["overlap"] is overlap
+    assert set(shares) == {"physics", "env_other", "policy_and_storage", "update"}
     assert all(v >= 0 for v in shares.values()) and sum(shares.values()) == pytest.approx(1, 0.01)
     assert (tmp_path / "out.json").is_file()
+
+
+def test_contact_benchmark_compares_the_models_on_the_same_states(tmp_path, tiny_generator):
+    spec = importlib.util.spec_from_file_location("bench_contacts", SCRIPT.with_name("contacts.py"))
+    assert spec and spec.loader
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    path = tmp_path / "generator.pt"
+    tiny_generator.save(path)
+    result = module.main(["--checkpoint", str(path), "--envs", "2", "--steps", "3", "--reps", "2"])
+    models = result["models"]
+    assert set(models) == {"capsules", "points", "points, feet-only floor"}
+    assert models["capsules"]["ratio"] == 1.0
+    for m in models.values():
+        assert m["us_per_mj_step"] > 0 and len(m["passes_us"]) == 2
+    # standing on flat soles: two contacts per capsule against one per point
+    assert models["points"]["contacts"] < models["capsules"]["contacts"]

@@ -58,3 +58,12 @@ def test_the_assist_curve_shows_only_for_assisted_runs(tmp_path):
     assert curve(runs["run"], "assist_scale", window=1)["mean"] == pytest.approx([0.4, 0.4])
     assert main([str(helped), str(plain), "--out", str(tmp_path / "both")]) == 0
     assert "training assist scale" in (tmp_path / "both" / "curves.md").read_text()
+
+
+def test_labels_put_two_settings_of_one_variant_side_by_side(tmp_path):
+    a = _run(tmp_path / "a", 0, "run", [1.0, 2.0])
+    b = _run(tmp_path / "b", 0, "run", [4.0, 6.0])
+    out = tmp_path / "out"
+    assert main([f"narrow={a}", f"wide={b}", "--out", str(out)]) == 0
+    text = (out / "curves.md").read_text()
+    assert "| run (narrow) | 1 |" in text and "| run (wide) | 1 |" in text

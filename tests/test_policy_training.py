@@ -105,39 +105,3 @@ def test_the_adaptive_assist_resumes_where_it_stopped(tmp_path, tiny_generator, 
     a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
     b = load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt")
     torch.testing.assert_close(b["env"]["physics"], a["env"]["physics"], rtol=0, atol=0)
-
-
-def _overlapped(tmp, name, iterations, gen, sim, overlap=True, resume=False):
-    overrides = [*TINY, f"train.iterations={iterations}", "train.save_interval=2"]
-    pcfg = load_policy_config(overrides=[*overrides, f"train.overlap={str(overlap).lower()}"])
-    train_variant(pcfg, load_sim_config(), gen, "run", tmp / name, resume=resume, sim=sim)
-    return load_checkpoint(tmp / name / "checkpoints" / "last.pt")
-
-
-def test_overlapped_updates_resume_exactly_and_differ_from_synchronous(
-    tmp_path, tiny_generator, sim_model
-):
-    # save_interval 2 over 5 iterations: iterations 0 and 2 overlap their update with the next
-    # collection, 1, 3 and 4 learn their batch before the checkpoint.
-    straight = _overlapped(tmp_path, "straight", 5, tiny_generator, sim_model)
-    again = _overlapped(tmp_path, "again", 5, tiny_generator, sim_model)
-    _overlapped(tmp_path, "split", 2, tiny_generator, sim_model)
-    resumed = _overlapped(tmp_path, "split", 5, tiny_generator, sim_model, resume=True)
-    synchronous = _overlapped(tmp_path, "sync", 5, tiny_generator, sim_model, overlap=False)
-    assert straight["iter"] == resumed["iter"] == 4
-    for key, value in straight["actor_state_dict"].items():
-        torch.testing.assert_close(again["actor_state_dict"][key], value, rtol=0, atol=0, msg=key)
-        torch.testing.assert_close(resumed["actor_state_dict"][key], value, rtol=0, atol=0, msg=key)
-    torch.testing.assert_close(
-        resumed["env"]["physics"], straight["env"]["physics"], rtol=0, atol=0
-    )
-    for a, b in zip(resumed["actor_hidden"], straight["actor_hidden"], strict=True):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
-    lagged = any(
-        not torch.equal(synchronous["actor_state_dict"][k], v)
-        for k, v in straight["actor_state_dict"].items()
-    )
-    assert lagged  # the overlapped run learned from batches sampled one update earlier
-    torch.testing.assert_close(
-        synchronous["env"]["physics"][:, :1], straight["env"]["physics"][:, :1]
-    )

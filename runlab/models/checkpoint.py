@@ -80,3 +80,27 @@ def load_generator(path: str | Path, device: str | torch.device = "cpu") -> Gene
         payload["standing"],
         payload["meta"],
     )
+
+
+def random_generator(
+    command_lo: tuple[float, ...] | list[float], command_hi: tuple[float, ...] | list[float]
+) -> Generator:
+    """A CMG of the configured size (``assets/cmg.toml``) with random weights, its command scale
+    covering the given box and its standing frame the G1's default pose: a stand-in for a trained
+    generator wherever only the cost of a step matters (benchmarks), never for behaviour."""
+    import numpy as np
+
+    from runlab.models.config import load_cmg_config
+    from runlab.robot import load_g1
+
+    q0 = load_g1().default_qpos("default")[7:]
+    rng = np.random.default_rng(0)
+    motion = np.c_[q0 + rng.normal(0, 0.05, (500, 29)), rng.normal(0, 0.3, (500, 29))]
+    lo, hi = np.asarray(command_lo, float), np.asarray(command_hi, float)
+    box = (tuple(float(x) for x in lo), tuple(float(x) for x in hi))
+    norm = Normalizer.fit(motion, rng.uniform(lo, hi, (500, 3)), box_min=box[0], box_max=box[1])
+    standing = torch.as_tensor(np.r_[q0, np.zeros(29)], dtype=torch.float32)
+    with torch.random.fork_rng():  # the same weights every call, the caller's RNG untouched
+        torch.manual_seed(0)
+        model = CMG(load_cmg_config("cmg.toml").model).eval()
+    return Generator(model, norm, standing, {"store_version": None})

@@ -4,7 +4,8 @@
 (one per seed: ``<run>/<variant>/history.json`` and ``result.json``) and writes ``curves.md``
 and ``curves.png``: training episode length and return of the finished episodes and falls per
 100 s of simulated time, per variant, mean ± std over seeds at the same iteration, plus the
-end-of-training check's survival per command band.
+end-of-training check's survival per command band. ``LABEL=RUN_DIR`` groups runs by label, so
+two settings of one variant (exploration, network, ...) compare side by side.
 """
 
 from __future__ import annotations
@@ -50,12 +51,15 @@ def _history(path: Path, control_dt: float) -> list[dict[str, Any]]:
     return rows
 
 
-def load_runs(run_dirs: list[Path], control_dt: float = 0.02) -> dict[str, list[dict[str, Any]]]:
-    """variant -> one entry per seed run: its history and end-of-training result."""
+def load_runs(
+    run_dirs: list[Path], control_dt: float = 0.02, labels: list[str | None] | None = None
+) -> dict[str, list[dict[str, Any]]]:
+    """variant -> one entry per seed run: its history and end-of-training result. A run with a
+    label is grouped as ``variant (label)``: two settings of one variant side by side."""
     out: dict[str, list[dict[str, Any]]] = {}
-    for run in run_dirs:
+    for run, label in zip(run_dirs, labels or [None] * len(run_dirs), strict=True):
         for hist in sorted(run.glob("*/history.json")):
-            variant = hist.parent.name
+            variant = hist.parent.name if label is None else f"{hist.parent.name} ({label})"
             result = hist.parent / "result.json"
             out.setdefault(variant, []).append(
                 {
@@ -174,10 +178,15 @@ def plot(runs: dict[str, list[dict[str, Any]]], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m runlab.policy.compare", description=__doc__)
-    p.add_argument("runs", nargs="+", help="train-policy run folders (one per seed)")
+    p.add_argument(
+        "runs",
+        nargs="+",
+        help="train-policy run folders (one per seed); LABEL=DIR groups a run under its label",
+    )
     p.add_argument("--out", required=True, help="folder for curves.md and curves.png")
     args = p.parse_args(argv)
-    runs = load_runs([Path(r) for r in args.runs])
+    parts = [r.split("=", 1) if "=" in r else [None, r] for r in args.runs]
+    runs = load_runs([Path(d) for _, d in parts], labels=[lab for lab, _ in parts])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "curves.md").write_text(markdown(runs))

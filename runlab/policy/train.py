@@ -22,7 +22,6 @@ from runlab.models.checkpoint import Generator
 from runlab.policy.checkpoint import load_checkpoint, restore, save_checkpoint
 from runlab.policy.config import PolicyConfig
 from runlab.policy.export import export_policy
-from runlab.policy.overlap import learn_overlapped
 from runlab.policy.progress import training_status
 from runlab.policy.rollout import policy_act_fn, run_episodes
 from runlab.sim.config import SimConfig
@@ -177,18 +176,6 @@ def train_variant(
             falls = sum(e["fell"] for e in finished)
             return assist.adapted(env.assist_scale, seconds_per_iteration, falls)
 
-        decisions: dict[int, tuple[bool, bool]] = {}
-
-        def checkpoint_decision(it: int) -> tuple[bool, bool]:
-            """(checkpoint after iteration ``it``, wall-time budget spent), decided once: the
-            overlapped runner asks before its callbacks so it can learn the batch first."""
-            if it not in decisions:
-                out_of_time = max_wall > 0 and time.perf_counter() - started >= max_wall
-                due = (it + 1) % save_every == 0 or it + 1 == total or out_of_time
-                decisions.clear()
-                decisions[it] = (due, out_of_time)
-            return decisions[it]
-
         def record_iteration(r, it: int, loss: dict, stats: dict) -> None:
             finished, env.finished = env.finished, []
             applied, env.assist_scale = env.assist_scale, next_assist_scale(it, finished)
@@ -220,8 +207,8 @@ def train_variant(
                     "loss": {k: float(v) for k, v in loss.items()},
                 }
             )
-            due, out_of_time = checkpoint_decision(it)
-            if due:
+            out_of_time = max_wall > 0 and wall >= max_wall
+            if (it + 1) % save_every == 0 or it + 1 == total or out_of_time:
                 save_checkpoint(ckpt, r, env, {"variant": variant_name})
                 _write_json(history_path, state)
             if progress is not None and task is not None:
@@ -233,24 +220,15 @@ def train_variant(
         runner.iteration_callbacks.append(record_iteration)
         if on_iteration is not None:
             runner.iteration_callbacks.append(on_iteration)
-        overlap = bool(t.get("overlap", False))
-        if overlap:  # two Python threads share the cores: one torch thread each
-            torch.set_num_threads(1)
-        else:
-            _split_threads(
-                runner,
-                resolve_threads(int(t["torch_threads"])),
-                resolve_threads(int(envc.get("collect_torch_threads", 1))),
-            )
+        _split_threads(
+            runner,
+            resolve_threads(int(t["torch_threads"])),
+            resolve_threads(int(envc.get("collect_torch_threads", 1))),
+        )
         if total > done:
             try:
                 with contextlib.redirect_stdout(log):
-                    if overlap:
-                        learn_overlapped(
-                            runner, total - done, lambda it: checkpoint_decision(it)[0]
-                        )
-                    else:
-                        runner.learn(total - done)
+                    runner.learn(total - done)
             except WallTimeReached:
                 pass
         if state["history"]:  # fewer than planned when the wall-time budget ran out
