@@ -23,7 +23,11 @@ def test_training_defaults_to_one_thread_per_process():
     from runlab.models.config import load_cmg_config
 
     assert load_cmg_config().train.threads == 1
-    assert load_toml("policy.toml")["train"]["torch_threads"] == 1
+    # The policy's learner runs while the physics threads wait, so it takes both cores; its
+    # collection keeps one torch thread (a second slows the physics threads).
+    policy = load_toml("policy.toml")
+    assert policy["train"]["torch_threads"] == policy["env"]["threads"] == 2
+    assert policy["env"]["collect_torch_threads"] == 1
     assert load_cmg_config("cmg.toml", ["train.threads=0"]).train.threads == 0
     with pytest.raises(ConfigError, match="threads must be >= 0"):
         load_cmg_config("cmg.toml", ["train.threads=-2"])
