@@ -20,8 +20,9 @@ How the parts map onto ``mujoco_warp`` 4.0:
 * Precision and solver: Warp runs in float32 and raises the solver tolerance to at least 1e-6
   (C: 1e-8), so trajectories agree with the C backend closely but not bit for bit.
 * Contacts: ``NCONMAX`` contacts per world (a pool shared by all worlds) and ``NJMAX`` constraint
-  rows per world (a hard per-world limit). Standing uses ~28 contacts and ~141 rows
-  (4 pyramidal rows per contact + 29 dof friction-loss rows); overflows are printed by Warp.
+  rows per world (a hard per-world limit). Standing uses 10 contacts on the point soles (28 on
+  the model's capsules) and 69 rows (141): 4 pyramidal rows per contact + 29 dof friction-loss
+  rows; overflows are printed by Warp.
 * Resetting a subset: ``mjw.forward`` has no world mask, so :meth:`set_state` runs it on all
   worlds and restores ``actuator_force`` / ``sensordata`` of the untouched ones, which keeps them
   what the last physics step left (as C MuJoCo does). ``forward`` leaves the warm start alone.
