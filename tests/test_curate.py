@@ -175,6 +175,34 @@ def test_standing_is_standing_still_not_crouching_reaching_or_dancing():
     assert classify(speed, contact, 50.0, CFG.classify, small).motion_class == "stand"
 
 
+def test_turning_in_place_is_locomotion_a_spin_on_one_foot_is_not():
+    """Turning on the spot with the feet down (shuffles, a short pivot step) is "turn", which
+    curation keeps; a spin on one foot, or turning with the arms overhead, is "other"."""
+    g1 = load_g1()
+    n = 400
+    t = np.arange(n) / 50.0
+    speed = np.zeros(n)
+    yaw = np.where((t > 1) & (t < 7), 0.6, 0.0)
+    feet = np.ones((n, 2))
+    feet[(t > 3.0) & (t < 3.3), 1] = 0.0  # one short pivot step
+    posture = _standing_posture(n, g1)
+    turn = classify(speed, feet, 50.0, CFG.classify, posture, yaw)
+    assert turn.motion_class in ("turn", "mixed") and turn.shares["turn"] > 0.6, turn.shares
+    assert turn.shares["other"] == 0.0
+    assert not [r for r in reject_reasons({"status": "ok", "motion_class": "turn",
+                                           "duration": 8.0, "speed_max": 0.1}, CFG)
+                if "motion_class" in r]  # fmt: skip
+    # without the yaw rate the same clip is standing (the classes before turning existed)
+    assert classify(speed, feet, 50.0, CFG.classify, posture).shares["turn"] == 0.0
+    one_foot = feet.copy()
+    one_foot[(t > 1) & (t < 7), 1] = 0.0  # spinning on the left foot
+    spin = classify(speed, one_foot, 50.0, CFG.classify, posture, yaw)
+    assert spin.shares["turn"] < 0.1 and spin.motion_class == "other", spin.shares
+    arms_up = _standing_posture(n, g1, arm=-1.6 * ((t > 1) & (t < 7)))
+    overhead = classify(speed, feet, 50.0, CFG.classify, arms_up, yaw)
+    assert overhead.motion_class == "other", overhead.shares
+
+
 def test_short_segments_merge_into_their_neighbour():
     labels = np.array([WALK] * 40 + [STAND] * 5 + [WALK] * 40 + [STAND] * 60)
     merged = merge_short(labels, 30)

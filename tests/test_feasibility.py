@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from runlab.models.report import prior_markdown
+from runlab.pipeline.curate.config import load_curate_config
 from runlab.robot import load_g1
 from runlab.sim.config import load_sim_config
 from runlab.sim.feasibility import (
@@ -143,20 +144,47 @@ def _standing_clip(q: np.ndarray, seconds: float = 2.0, fps: float = 50.0) -> di
 def test_curation_rejects_a_standing_start_the_controller_cannot_hold(default_pose):
     from runlab.pipeline.curate.feasibility import feasibility_reason, standing_start
 
-    rule = {"enabled": True, "min_s": 0.5, "max_s": 5.0}
-    assert feasibility_reason(_standing_clip(default_pose), 50.0, rule) is None
+    rule = load_curate_config().reject["feasibility"]
+    at_rest = np.zeros((100, 3))
+    assert feasibility_reason(_standing_clip(default_pose), at_rest, 50.0, rule) is None
     g1 = load_g1()
     bent = default_pose.copy()  # bowed far forward at the hips: the CoM ahead of the toes
     for side in ("left", "right"):
         bent[g1.joint_names.index(f"{side}_hip_pitch_joint")] = -1.4
-    reason = feasibility_reason(_standing_clip(bent), 50.0, rule)
+    reason = feasibility_reason(_standing_clip(bent), at_rest, 50.0, rule)
     assert reason is not None and reason.startswith("feasibility: fell at")
-    assert feasibility_reason(_standing_clip(bent), 50.0, {**rule, "enabled": False}) is None
+    off = {**rule, "enabled": False}
+    assert feasibility_reason(_standing_clip(bent), at_rest, 50.0, off) is None
     # a clip opening mid-stride is not judged
     walking = _standing_clip(bent)
     walking["contact"][:, 1] = 0.0
     assert standing_start(walking["contact"], 50.0, 5.0) == 0
-    assert feasibility_reason(walking, 50.0, rule) is None
+    assert feasibility_reason(walking, at_rest, 50.0, rule) is None
+
+
+def test_only_a_still_opening_is_judged(default_pose):
+    """Both feet down is not standing still: a turn on the spot or a weight shift from the first
+    frame is motion the open-loop prior cannot hold, so the physics check leaves it alone."""
+    from runlab.pipeline.curate.feasibility import feasibility_reason, standing_start, still_frames
+
+    rule = load_curate_config().reject["feasibility"]
+    g1 = load_g1()
+    bent = default_pose.copy()
+    for side in ("left", "right"):
+        bent[g1.joint_names.index(f"{side}_hip_pitch_joint")] = -1.4
+    clip = _standing_clip(bent)
+    turning = np.zeros((100, 3))
+    turning[:, 2] = 0.5  # rad/s on the spot, both feet down
+    assert not still_frames(turning, clip["joint_vel"], rule).any()
+    assert feasibility_reason(clip, turning, 50.0, rule) is None
+    shifting = {**clip, "joint_vel": np.full((100, 29), 0.5)}
+    assert feasibility_reason(shifting, np.zeros((100, 3)), 50.0, rule) is None
+    # still for the first second, then turning: judged over that second only
+    turning[:50, 2] = 0.0
+    still = still_frames(turning, clip["joint_vel"], rule)
+    assert standing_start(clip["contact"], 50.0, 5.0, still) == 50
+    reason = feasibility_reason(clip, turning, 50.0, rule)
+    assert reason is not None and "of its 0.98 s still standing start" in reason
 
 
 def test_the_command_says_what_is_missing_in_one_line(tmp_path, capsys):

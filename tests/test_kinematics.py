@@ -98,3 +98,27 @@ def test_self_collision_is_detected(g1):
     q[1, 7 + i] = g1.lower[i] * 0.7
     q[1, 7 + j] = g1.upper[j] * 0.7
     assert self_collision_depths(q)[1] < depth[1]
+
+
+def _arm_pose(g1, **angles):
+    q = g1.default_qpos().copy()
+    for joint, value in angles.items():
+        q[7 + g1.joint_index(f"left_{joint}_joint")] = value
+    return q
+
+
+def test_self_contact_is_judged_on_the_meshes_not_the_fat_capsules(g1):
+    """A hand swinging back past the hip meets the hip capsule 5 cm deep but not the meshes; an
+    arm pressed into the torso is deep on both, and deep is what curation rejects."""
+    from runlab.pipeline.retarget.quality import SELF_COLLISION_DEEP, self_collision_depths
+
+    past_hip = _arm_pose(g1, shoulder_pitch=0.6, shoulder_roll=-0.1, elbow=0.4, wrist_yaw=0.0)
+    into_torso = _arm_pose(g1, shoulder_roll=-0.4)
+    q = np.stack([g1.default_qpos(), past_hip, into_torso])
+    meshes = self_collision_depths(q)
+    capsules = self_collision_depths(q, "g1_mjlab")
+    assert capsules[1] > 2 * SELF_COLLISION_DEEP and meshes[1] < 0.01
+    assert meshes[2] > 2 * SELF_COLLISION_DEEP and capsules[2] > SELF_COLLISION_DEEP
+    m = quality_metrics(q, compute_kinematics(q, FPS, g1), g1, np.ones((3, 2), dtype=bool))
+    assert m["self_collision_deep_pct"] == pytest.approx(100 / 3)
+    assert m["self_collision_depth_mm"] == pytest.approx(meshes[2] * 1000)

@@ -12,7 +12,7 @@ from runlab.datasets.schema import CLIPS_SCHEMA
 from runlab.overrides import Overrides, apply_overrides
 
 CURATE_CONFIG = "curate.toml"
-CLASSES = ("stand", "walk", "run", "mixed", "other")
+CLASSES = ("stand", "walk", "run", "turn", "mixed", "other")
 
 
 @dataclass(frozen=True)

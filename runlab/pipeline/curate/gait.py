@@ -1,5 +1,5 @@
-"""Motion classes per frame, per segment and per clip: standing, walking, running, mixed
-locomotion, or other (not locomotion).
+"""Motion classes per frame, per segment and per clip: standing, walking, running, turning in
+place, mixed locomotion, or other (not locomotion).
 
 Decided from four things: the smoothed speed, the duty factor (share of the gait cycle a foot is
 on the ground: walking > 0.5, running < 0.5 because of flight phases), the gait cycle (median
@@ -12,7 +12,10 @@ have no such bouts: their frames are "other", and a clip with more than ``max_ot
 them is class "other" (rejected by default, with the share in the reason). Standing is standing
 still: slow frames in which the pelvis is crouched below the clip's standing height or the upper
 body moves (reaching, dancing arms) are "other" too, and a clip whose "other" frames outweigh its
-walking and running is "other" rather than "mixed".
+walking and running is "other" rather than "mixed". Turning in place is locomotion: a slow frame
+whose yaw rate is at least ``turn_min_rate`` with the feet mostly down (duty factor at least
+``turn_min_duty``: shuffles and short pivot steps, not a spin on one foot) is "turn", whatever
+its steps look like; with the arms raised or the pelvis crouched it is "other", as standing is.
 """
 
 from __future__ import annotations
@@ -24,8 +27,9 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-STAND, WALK, RUN, OTHER = 0, 1, 2, 3
-NAMES = ("stand", "walk", "run", "other")
+STAND, WALK, RUN, OTHER, TURN = 0, 1, 2, 3, 4
+NAMES = ("stand", "walk", "run", "other", "turn")
+LOCOMOTION = ("walk", "run", "turn")
 
 
 @dataclass(frozen=True)
@@ -119,10 +123,10 @@ class Posture:
 def busy_standing(
     stand: np.ndarray, posture: Posture, fps: float, cfg: dict[str, Any]
 ) -> np.ndarray:
-    """(T,) True on standing frames that are not standing still: the pelvis more than
-    ``max_stand_drop_m`` below the clip's standing height (the 80th percentile over its standing
-    frames), the waist and arms moving faster than ``max_stand_upper_speed`` (RMS over the
-    joints, averaged over ``upper_speed_window_s``), or an arm raised more than
+    """(T,) True on ``stand`` frames (standing or turning in place) that are busy: the pelvis
+    more than ``max_stand_drop_m`` below the clip's standing height (the 80th percentile over
+    its standing frames), the waist and arms moving faster than ``max_stand_upper_speed`` (RMS
+    over the joints, averaged over ``upper_speed_window_s``), or an arm raised more than
     ``max_stand_arm_raise_rad`` from the default pose (reaching, arms overhead)."""
     if not stand.any():
         return np.zeros_like(stand)
@@ -136,22 +140,38 @@ def busy_standing(
     return stand & (crouched | (rms > cfg["max_stand_upper_speed"]) | raised)
 
 
+def turning_in_place(
+    speed: np.ndarray, duty: np.ndarray, yaw_rate: np.ndarray, cfg: dict[str, Any]
+) -> np.ndarray:
+    """(T,) True where the clip turns on the spot: slow, turning at ``turn_min_rate`` or more,
+    with the feet down at least ``turn_min_duty`` of the cycle."""
+    return (
+        (speed < cfg["stand_max_speed"])
+        & (np.abs(yaw_rate) >= cfg["turn_min_rate"])
+        & (duty >= cfg["turn_min_duty"])
+    )
+
+
 def frame_labels(
     speed: np.ndarray,
     duty: np.ndarray,
     cfg: dict[str, Any],
     gait: np.ndarray | None = None,
     busy: np.ndarray | None = None,
+    turn: np.ndarray | None = None,
 ) -> np.ndarray:
-    """STAND when slow with both feet mostly down (and not ``busy``: see :func:`busy_standing`);
-    else WALK or RUN (by duty factor) inside periodic gait, OTHER outside it (``gait`` None: every
-    frame counts as gait)."""
+    """STAND when slow with both feet mostly down, TURN where ``turn`` (see
+    :func:`turning_in_place`); else WALK or RUN (by duty factor) inside periodic gait, OTHER
+    outside it (``gait`` None: every frame counts as gait); ``busy`` frames (see
+    :func:`busy_standing`) are OTHER."""
     labels = np.full(speed.shape, WALK, dtype=np.int8)
     labels[duty < cfg["run_max_duty"]] = RUN
     if gait is not None:
         labels[~gait] = OTHER
     stand = (speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])
     labels[stand] = STAND
+    if turn is not None:
+        labels[turn] = TURN
     if busy is not None:
         labels[busy] = OTHER
     return labels
@@ -203,18 +223,23 @@ def classify(
     fps: float,
     cfg: dict[str, Any],
     posture: Posture | None = None,
+    yaw_rate: np.ndarray | None = None,
 ) -> GaitSummary:
     """Classes of one clip from its smoothed speed (T,) and foot contact (T, 2); with ``posture``,
-    crouching and upper-body motion while standing are "other"."""
+    crouching and upper-body motion while standing are "other"; with the smoothed ``yaw_rate``
+    (T,), turning on the spot is "turn"."""
     cycle = gait_cycle(contact, fps, cfg["min_cycle_s"], cfg["max_cycle_s"])
     window = round((cycle or cfg["default_cycle_s"]) * fps)
     duty = duty_factor(contact, window)
     gait = periodic_gait(contact, speed, fps, cfg)
+    turn = None if yaw_rate is None else turning_in_place(speed, duty, yaw_rate, cfg)
     busy = None
     if posture is not None:
         stand = (speed < cfg["stand_max_speed"]) & (duty >= cfg["stand_min_duty"])
+        if turn is not None:
+            stand = stand | turn
         busy = busy_standing(stand, posture, fps, cfg)
-    labels = frame_labels(speed, duty, cfg, gait, busy)
+    labels = frame_labels(speed, duty, cfg, gait, busy, turn)
     labels = merge_short(labels, round(cfg["min_segment_s"] * fps))
     segments = [
         {
@@ -233,7 +258,7 @@ def classify(
         motion_class = "other"
     elif shares[top] >= cfg["dominant_share"]:
         motion_class = top
-    elif shares["other"] > shares["walk"] + shares["run"]:
+    elif shares["other"] > sum(shares[k] for k in LOCOMOTION):
         motion_class = "other"  # standing with jumps, crouches or arm work: not locomotion
     else:
         motion_class = "mixed"

@@ -99,7 +99,7 @@ def curate_clip(
     )
     speed = np.hypot(command[:, 0], command[:, 1])
     posture = Posture.of(cols["root_pos"], cols["joint_pos"], g1)
-    gait = classify(speed, cols["contact"], fps, config.classify, posture)
+    gait = classify(speed, cols["contact"], fps, config.classify, posture, command[:, 2])
     new = _finish(
         {
             **row,
@@ -114,7 +114,7 @@ def curate_clip(
             "mirror_of": None,
         },
         config,
-        [r] if (r := feasibility_reason(cols, fps, config.reject.get("feasibility", {}))) else [],
+        [r] if (r := feasibility_reason(cols, command, fps, config.reject["feasibility"])) else [],
     )
     columns = {**cols, "command": command.astype(np.float32)}
     out = Curated(new, columns)

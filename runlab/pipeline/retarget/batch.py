@@ -386,7 +386,8 @@ def looks_like(outcome: ClipOutcome) -> str | None:
     )
     speed = np.hypot(command[:, 0], command[:, 1])
     posture = Posture.of(f["root_pos"], f["joint_pos"], load_g1())
-    return classify(speed, f["contact"], outcome.fps, cfg.classify, posture).motion_class
+    gait = classify(speed, f["contact"], outcome.fps, cfg.classify, posture, command[:, 2])
+    return gait.motion_class
 
 
 def _summary(source, store, version, found, up_to_date, stored, skipped, workers, backend,

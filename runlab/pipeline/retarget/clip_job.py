@@ -6,6 +6,7 @@ spawn process pool or as a Ray task. It never touches the clip store.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 import traceback
@@ -202,6 +203,7 @@ def _retarget(job: ClipJob, config, g1, fps: float):
 
 def _import_robot(job: ClipJob, g1, fps: float):
     from runlab.pipeline.retarget.contacts import foot_contacts
+    from runlab.pipeline.retarget.floor_repair import floor_lift
     from runlab.pipeline.retarget.kinematics import compute_kinematics
     from runlab.pipeline.retarget.quality import quality_metrics
     from runlab.pipeline.sources.formats import read_robot_motion
@@ -226,11 +228,17 @@ def _import_robot(job: ClipJob, g1, fps: float):
 
     kin, contact = soles_and_contacts(motion)
     repairs: dict[str, float] = {}
-    offset = ground_offset(kin.sole_height, contact, job.config_raw.get("import_repair", {}))
+    repair_cfg = job.config_raw.get("import_repair", {})
+    offset = ground_offset(kin.sole_height, contact, repair_cfg)
     if offset is not None:
         motion = motion.shifted_up(-offset)
         kin, contact = soles_and_contacts(motion)
         repairs["ground_offset_m"] = round(-offset, 4)
+    lifted = floor_lift(kin.sole_height, fps, repair_cfg)
+    if lifted.frames:
+        motion = dataclasses.replace(motion, root_pos=lifted.applied(motion.root_pos))
+        kin, contact = soles_and_contacts(motion)
+        repairs |= lifted.as_repairs()
     metrics = quality_metrics(motion.qpos, kin, g1, contact)
     columns = _robot_columns(motion, kin, contact)
     meta = {"source_format": motion.source_format, "subject": job.path.parent.name}

@@ -1,7 +1,7 @@
 """Retargeting quality metrics, as the project defines them (each function's docstring says how).
 
 All of them are computed from the stored qpos through the robot's own kinematics (Pinocchio for
-bodies and soles, MuJoCo for the self-collision check), never from the solver's state.
+bodies and soles, MuJoCo for the self-contact check), never from the solver's state.
 """
 
 from __future__ import annotations
@@ -18,9 +18,14 @@ from runlab.robot import G1, resolve_model_path
 CONTACT_SOLE_HEIGHT = 0.025  # m: a foot counts as in contact below this (and in the source)
 SKATE_FAST = 0.3  # m/s
 PENETRATION_DEPTH = -0.01  # m
-# Self-contact deeper than this is an arm through the body, not capsules grazing (the policy
-# simulator has no robot-robot contacts, so grazing costs it nothing).
-SELF_COLLISION_DEEP = 0.01  # m
+# Self-contact is judged on the full model's collision meshes (MuJoCo collides their convex
+# hulls), which follow the robot's shell; the simulator's capsules are fatter and put a hand
+# swinging past the hip 5-6 cm deep where the meshes meet at 1-3 cm. Deeper than this is one body
+# through another: half the thinnest link that collides (the wrist, 54 mm), so the centre of one
+# is inside the other's hull. Shallower contact is a brush the policy simulator, with robot-robot
+# contacts off, never feels.
+SELF_CONTACT_ENTRY = "g1"
+SELF_COLLISION_DEEP = 0.025  # m
 FEET_AND_PELVIS = ("pelvis", "left_ankle_roll_link", "right_ankle_roll_link")
 # Per-part errors reported next to the feet and pelvis (elbows and wrists are store columns): the
 # arms are where real mocap differs most from the fixtures' locomotion.
@@ -39,9 +44,9 @@ def _collision_model(entry: str) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_path(str(resolve_model_path(entry)))
 
 
-def self_collision_depths(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarray:
+def self_collision_depths(qpos: np.ndarray, entry: str = SELF_CONTACT_ENTRY) -> np.ndarray:
     """Per frame: the deepest penetration (m, 0 when none) between two robot bodies that are not
-    parent and child, on the capsule model the policy simulator uses."""
+    parent and child, on the collision shapes of Menagerie entry ``entry`` (the meshes)."""
     model = _collision_model(entry)
     data = mujoco.MjData(model)
     depth = np.zeros(qpos.shape[0])
@@ -58,7 +63,7 @@ def self_collision_depths(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarr
     return depth
 
 
-def self_collision_frames(qpos: np.ndarray, entry: str = "g1_mjlab") -> np.ndarray:
+def self_collision_frames(qpos: np.ndarray, entry: str = SELF_CONTACT_ENTRY) -> np.ndarray:
     """Per frame: any penetrating contact between two robot bodies that are not parent and child."""
     return self_collision_depths(qpos, entry) > 0
 
