@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import time
 import traceback
 from dataclasses import dataclass
@@ -241,10 +242,19 @@ def _import_robot(job: ClipJob, g1, fps: float):
         repairs |= lifted.as_repairs()
     metrics = quality_metrics(motion.qpos, kin, g1, contact)
     columns = _robot_columns(motion, kin, contact)
-    meta = {"source_format": motion.source_format, "subject": job.path.parent.name}
+    subject = robot_motion_subject(job.path, job.config_raw.get("import", {}))
+    meta = {"source_format": motion.source_format, "subject": subject}
     if repairs:
         meta["repairs"] = json.dumps(repairs, sort_keys=True)
     return columns, meta, metrics
+
+
+def robot_motion_subject(path: Path, cfg: dict) -> str:
+    """The split unit of an imported G1 clip: its folder and its motion, the file name without a
+    trailing take code (``[import] take_code``), so the takes of one motion share a split."""
+    pattern = cfg.get("take_code", "")
+    motion = re.sub(pattern, "", path.stem) if pattern else path.stem
+    return f"{path.parent.name}/{motion or path.stem}"
 
 
 def ground_offset(sole_height: np.ndarray, contact: np.ndarray, cfg: dict) -> float | None:
