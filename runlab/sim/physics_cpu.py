@@ -19,19 +19,9 @@ import numpy as np
 import torch
 
 from runlab.sim.model import SimModel
-from runlab.sim.state import PhysicsParams, PhysicsState
+from runlab.sim.state import RANDOMISED_FIELDS, PhysicsParams, PhysicsState
 
 _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
-# The model fields the randomiser writes (nothing derived is recomputed: no mj_setConst, as in
-# the Warp backend, so both simulate the same randomised model).
-_EXPANDED = (
-    "body_mass",
-    "body_inertia",
-    "actuator_gainprm",
-    "actuator_biasprm",
-    "dof_frictionloss",
-    "geom_friction",
-)
 
 
 def _numpy(x) -> np.ndarray:
@@ -50,7 +40,7 @@ class CpuPhysics:
         self.batch = mujoco.batch.Batch(base, num_envs, self.nthread)
         if self.batch.nstate != mujoco.mj_stateSize(base, _STATE):
             raise RuntimeError("mujoco.batch rows are not mjSTATE_INTEGRATION states")
-        self.fields = {name: self.batch.expand(name) for name in _EXPANDED}
+        self.fields = {name: self.batch.expand(name) for name in RANDOMISED_FIELDS}
         self._nominal = {
             "mass": base.body_mass.copy(),
             "inertia": base.body_inertia.copy(),

@@ -44,18 +44,10 @@ import torch
 import warp as wp
 
 from runlab.sim.model import SimModel
-from runlab.sim.state import PhysicsParams, PhysicsState
+from runlab.sim.state import RANDOMISED_FIELDS, PhysicsParams, PhysicsState
 
 NCONMAX = 64  # contacts per world: 2x the ~28 of a double stance, the rest for falls
 NJMAX = 320  # rows per world: 4 per contact at NCONMAX + 29 friction-loss + 29 joint limits
-_BATCHED = (
-    "body_mass",
-    "body_inertia",
-    "actuator_gainprm",
-    "actuator_biasprm",
-    "dof_frictionloss",
-    "geom_friction",
-)
 
 
 def _numpy(x) -> np.ndarray:
@@ -85,12 +77,12 @@ class WarpPhysics:
         self._torch_device = wp.device_to_torch(self.device)
         base = sim.model
         with wp.ScopedDevice(self.device):
-            self.model = mjw.put_model(base, batch_sizes={f: num_envs for f in _BATCHED})
+            self.model = mjw.put_model(base, batch_sizes={f: num_envs for f in RANDOMISED_FIELDS})
             self.data = mjw.make_data(base, nworld=num_envs, nconmax=NCONMAX, njmax=NJMAX)
             self._sched = wp.zeros((decimation, num_envs, base.nu), dtype=float)
         self._sched_rows = [self._sched[k] for k in range(decimation)]
         # Host copies of the batched fields: set_params edits rows, then copies whole arrays.
-        self._host = {f: getattr(self.model, f).numpy() for f in _BATCHED}
+        self._host = {f: getattr(self.model, f).numpy() for f in RANDOMISED_FIELDS}
         self._nominal = {
             "mass": base.body_mass.copy(),
             "inertia": base.body_inertia.copy(),
@@ -152,7 +144,7 @@ class WarpPhysics:
         friction = _numpy(params.friction).astype(np.float64)[:, None]
         host["geom_friction"][ids[:, None], self._friction_geoms[None, :], 0] = friction
         self._warp_done()  # a replayed graph may still be reading the model
-        for name in _BATCHED:
+        for name in RANDOMISED_FIELDS:
             getattr(self.model, name).assign(host[name])
         self.delay[ids] = _numpy(params.delay_substeps).astype(np.int64)
         use_previous = np.arange(self.decimation)[:, None] < self.delay[None, :]

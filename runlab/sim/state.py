@@ -19,6 +19,18 @@ class PhysicsState:
     foot_vel: torch.Tensor  # (N, 2, 3) sole-site linear velocity (world)
 
 
+# The model fields PhysicsParams writes, per environment, in both backends (nothing derived is
+# recomputed: no mj_setConst, so the C and Warp backends simulate the same randomised model).
+RANDOMISED_FIELDS = (
+    "body_mass",
+    "body_inertia",
+    "actuator_gainprm",
+    "actuator_biasprm",
+    "dof_frictionloss",
+    "geom_friction",
+)
+
+
 @dataclass(frozen=True)
 class PhysicsParams:
     """Per-environment physical parameters the randomiser draws (numpy/torch agnostic lists)."""
