@@ -83,6 +83,15 @@ def _a_pose_turn(side: str) -> np.ndarray:
     return Rotation.from_euler("z", -sign * 45, degrees=True).as_matrix()
 
 
+def joint_block(pad: str, name: str, offset: np.ndarray, root: bool) -> list[str]:
+    """The opening lines of one BVH joint: name, offset and channels (position too at the root)."""
+    chans = ("Xposition Yposition Zposition Zrotation Yrotation Xrotation" if root
+             else "Zrotation Yrotation Xrotation")  # fmt: skip
+    return [f"{pad}{'ROOT' if root else 'JOINT'} {name}", pad + "{",
+            f"{pad}  OFFSET {offset[0]:.6f} {offset[1]:.6f} {offset[2]:.6f}",
+            f"{pad}  CHANNELS {6 if root else 3} {chans}"]  # fmt: skip
+
+
 def write_rig_bvh(src: Path, out: Path, frames: int, rest: np.ndarray, style: RigStyle) -> None:
     """The first ``frames`` frames of the AMASS clip ``src`` (rest joints ``rest`` of its body
     model) as a BVH file of ``style``."""
@@ -126,14 +135,7 @@ def write_rig_bvh(src: Path, out: Path, frames: int, rest: np.ndarray, style: Ri
                           f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation"])  # fmt: skip
             order.append((-1, True))
             pad = "  " * (depth + 1)
-        offset = offsets[j] * scale
-        kind = "ROOT" if j == 0 else "JOINT"
-        lines.append(f"{pad}{kind} {style.bvh_name(smpl[j])}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}  OFFSET {offset[0]:.6f} {offset[1]:.6f} {offset[2]:.6f}")
-        chans = "Xposition Yposition Zposition Zrotation Yrotation Xrotation" if j == 0 else (
-            "Zrotation Yrotation Xrotation")  # fmt: skip
-        lines.append(f"{pad}  CHANNELS {6 if j == 0 else 3} {chans}")
+        lines.extend(joint_block(pad, style.bvh_name(smpl[j]), offsets[j] * scale, j == 0))
         order.append((j, False))
         kids = [k for k in children[j] if k not in toe]
         for k in kids:

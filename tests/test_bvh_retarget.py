@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bvh_rigs import joint_block
 from scipy.spatial.transform import Rotation
 
 from runlab.datasets.store import ClipStore
@@ -50,13 +51,7 @@ def write_bvh_from_amass(src: Path, out: Path, frames: int, rest: np.ndarray) ->
     def emit(j: int, depth: int) -> None:
         pad = "  " * depth
         offset = (rest[j] - rest[par[j]]) * 100 if j else np.zeros(3)
-        kind = "ROOT" if j == 0 else "JOINT"
-        lines.append(f"{pad}{kind} {LAFAN[names[j]]}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}  OFFSET {offset[0]:.6f} {offset[1]:.6f} {offset[2]:.6f}")
-        chans = "Xposition Yposition Zposition Zrotation Yrotation Xrotation" if j == 0 else (
-            "Zrotation Yrotation Xrotation")  # fmt: skip
-        lines.append(f"{pad}  CHANNELS {6 if j == 0 else 3} {chans}")
+        lines.extend(joint_block(pad, LAFAN[names[j]], offset, j == 0))
         for k in children[j]:
             emit(k, depth + 1)
         if not children[j]:
