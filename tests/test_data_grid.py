@@ -41,3 +41,20 @@ def test_the_config_switch_and_the_cells_with_data():
     assert cov["data_range"]["vx"][0] == pytest.approx(-1.0, abs=0.01)
     with pytest.raises(ConfigError, match="grid must be"):
         config_from_raw({"eval": {"grid": "histogram"}})
+
+
+def test_the_checks_run_on_the_cells_the_data_covers_jointly():
+    """Data that walks backwards and data that turns hard, never both at once: the axes' product
+    has the cell (-1, 0, 1.5), the checks do not."""
+    from runlab.models.stability import grid
+
+    n = 6000
+    rng = np.random.default_rng(2)
+    back = np.stack([rng.uniform(-1.0, 0.0, n), np.zeros(n), np.zeros(n)], 1)
+    turn = np.stack([np.zeros(n), np.zeros(n), rng.uniform(-1.5, 1.5, n)], 1)
+    cfg = with_data_grid(config_from_raw({"eval": {"grid": "data"}}), np.vstack([back, turn]))
+    cells = {tuple(c) for c in grid(cfg.eval).round(6).tolist()}
+    product = len(cfg.eval.grid_vx) * len(cfg.eval.grid_vy) * len(cfg.eval.grid_wz)
+    assert (-1.0, 0.0, 0.0) in cells and (0.0, 0.0, 1.5) in cells and (0.0, 0.0, 0.0) in cells
+    assert (-1.0, 0.0, 1.5) not in cells and len(cells) < product
+    assert len(grid(config_from_raw({}).eval)) == 99  # the fixed grid: every cell of its axes

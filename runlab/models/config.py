@@ -163,6 +163,9 @@ class EvalConfig:
     grid_vx: tuple[float, ...] = tuple(0.25 * i for i in range(11))
     grid_vy: tuple[float, ...] = (-0.3, 0.0, 0.3)
     grid_wz: tuple[float, ...] = (-0.5, 0.0, 0.5)
+    # With grid = "data": the cells of the axes above that the training data covers (set by
+    # runlab/models/data_grid.py); empty: every cell of the axes
+    grid_cells: tuple[tuple[float, float, float], ...] = ()
     stability_s: float = 60.0
     stability_test_starts: int = 2  # test frames per grid command (plus the standing start)
     off_grid_commands: int = 64  # also from standing: random commands between the grid's (0: off)

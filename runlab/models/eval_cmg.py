@@ -174,8 +174,11 @@ def lrec_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> d
     traj = rollout(gen, np.asarray(starts), np.asarray(cmds), seed=seed)
     truth_a = np.asarray(truth)
     errors = {h: ((traj[:, h, :NUM_JOINTS] - truth_a[:, h]) ** 2).mean(1) for h in ec.horizons}
-    n_cells = len(ec.grid_vx) * len(ec.grid_vy) * len(ec.grid_wz)
-    return {**l_rec(errors, cells, ec.lrec_min_segments, n_cells), "unit": "rad^2"}
+    judged = {command_cell(c, ec.grid_vx, ec.grid_vy, ec.grid_wz) for c in grid(ec)}
+    keep = [i for i, c in enumerate(cells) if c in judged]  # segments in the grid's cells
+    errors = {h: e[keep] for h, e in errors.items()}
+    cells = [cells[i] for i in keep]
+    return {**l_rec(errors, cells, ec.lrec_min_segments, len(judged)), "unit": "rad^2"}
 
 
 def stability_metrics(

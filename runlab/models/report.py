@@ -200,12 +200,14 @@ def grid_section(cov: dict[str, Any] | None) -> list[str]:
     missing = cov["without_data"]
     listing = "; ".join(f"({vx:g}, {vy:g}, {wz:g})" for vx, vy, wz in missing[:12])
     more = f" and {len(missing) - 12} more" if len(missing) > 12 else ""
+    judged = cov.get("judged_cells", cov["cells"])
     return [
         "",
         f"## Command grid ({cov['grid']})",
         "",
         f"vx {cov['vx']}, vy {cov['vy']}, ωz {cov['wz']}: {cov['cells_with_data']} of "
-        f"{cov['cells']} cells have training data (≥ 25 frames within half a grid step). "
+        f"{cov['cells']} cells have training data (≥ 25 frames within half a grid step); the "
+        f"stability, freeze, L_rec and selection checks run on {judged} cells. "
         f"Training commands span {ranges}.",
         *([f"Cells without data: {listing}{more}."] if missing else []),
     ]

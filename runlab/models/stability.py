@@ -29,7 +29,10 @@ BOUND_TOL = 1e-3  # rad: a joint this close to its MJCF limit sits on the bound
 
 
 def grid(cfg: EvalConfig) -> np.ndarray:
-    """All grid commands (C, 3), vx-major."""
+    """The grid commands (C, 3), vx-major: the data's cells when ``grid_cells`` names them, else
+    every cell of the axes."""
+    if cfg.grid_cells:
+        return np.array(cfg.grid_cells, dtype=np.float64).reshape(-1, 3)
     return np.array(
         [(vx, vy, wz) for vx in cfg.grid_vx for vy in cfg.grid_vy for wz in cfg.grid_wz],
         dtype=np.float64,
