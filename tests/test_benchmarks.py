@@ -1,5 +1,8 @@
-"""The throughput benchmark at a tiny size, with and without a generator file, so it cannot rot
-unnoticed: every number it reports is there and is a ratio of two rates measured in the run."""
+"""Every benchmark script at a tiny size, so none can rot unnoticed: the policy throughput
+benchmark with and without a generator file (every number it reports is there and is a ratio of
+two rates measured in the run), the contact model comparison, and the CMG latency, store read,
+torch thread, retarget and retarget-at-scale scripts run as shipped, in their own process.
+(benchmarks/gpu_train.py has its own test, tests/test_gpu_train.py.)"""
 
 from __future__ import annotations
 
@@ -63,3 +66,63 @@ def test_contact_benchmark_compares_the_models_on_the_same_states(tmp_path, tiny
         assert m["us_per_mj_step"] > 0 and len(m["passes_us"]) == 2
     # standing on flat soles: two contacts per capsule against one per point
     assert models["points"]["contacts"] < models["capsules"]["contacts"]
+
+
+def _run_script(name: str, args: list[str], tmp_path: Path) -> dict:
+    """Run ``benchmarks/<name>.py`` as shipped (its own process and argument parser) with
+    ``--json`` and return what it wrote."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / f"{name}.json"
+    done = subprocess.run(
+        [sys.executable, str(SCRIPT.with_name(f"{name}.py")), *args, "--json", str(out)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
+    return json.loads(out.read_text())
+
+
+def test_cmg_latency_benchmark_runs_and_compares_with_its_limit(tmp_path):
+    result = _run_script("cmg", ["--steps", "5", "--big-batch", "4"], tmp_path)
+    for key, row in result["batch1_vs_limit"].items():
+        p99 = result[key]["p99_us"]
+        assert p99 > 0 and row["p99_over_limit"] == pytest.approx(p99 / result["p99_limit_us"])
+    assert result["batch4"]["max_abs_diff"] < 1e-4  # the batched blend is the same model
+
+
+def test_store_read_benchmark_runs_against_plain_parquet(tmp_path):
+    args = ["--clips", "3", "--frames", "50", "--repeat", "1"]
+    result = _run_script("store_read", args, tmp_path)
+    assert result["rows"] == 150
+    assert result["ratio_store_over_plain_speed"] == pytest.approx(
+        result["store_rows_per_s"] / result["plain_rows_per_s"]
+    )
+
+
+def test_torch_threads_benchmark_runs(tmp_path):
+    args = ["--threads", "1", "--loads", "0", "--reps", "1", "--steps", "1", "--quiet"]
+    result = _run_script("torch_threads", args, tmp_path)
+    (row,) = result["results"]
+    assert row["threads"] == 1 and row["busy_processes"] == 0 and row["median_step_ms"] > 0
+
+
+def test_retarget_benchmark_runs_against_its_in_run_limit(tmp_path, small_data):
+    args = ["--data", str(small_data), "--clips", "1", "--hard-clips", "1"]
+    result = _run_script("retarget", args, tmp_path)
+    for group in ("locomotion", "hard"):
+        g = result["groups"][group]
+        assert g["clips"] == 1 and g["solves_per_frame"] >= 1
+        assert g["ratio_to_limit"] == pytest.approx(
+            g["throughput_frames_per_s_per_core"] / result["limit_frames_per_s"]
+        )
+    assert all(t["ok"] for t in result["targets_locomotion"])
+
+
+def test_retarget_scale_benchmark_runs_one_worker_and_a_pool(tmp_path, small_data):
+    result = _run_script("retarget_scale", ["--data", str(small_data), "--clips", "2", "--no-ray"],
+                         tmp_path)  # fmt: skip
+    assert [r["backend"] for r in result["runs"]] == ["local", "process"]
+    assert all(r["failed"] == 0 and r["frames"] > 0 for r in result["runs"])
+    assert result["projection_process"]["hours_one_core"] > 0
