@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -72,8 +73,25 @@ def load_retarget_config(
     return config_from_raw(raw, str(path))
 
 
+def _check_import(raw: dict[str, Any], path: str) -> None:
+    """The imported-motion settings, checked before any clip is read."""
+    take = raw.get("import", {}).get("take_code", "")
+    try:
+        re.compile(take)
+    except re.error as exc:
+        raise ConfigError(f"{path}: [import] take_code {take!r} is not a regex: {exc}") from exc
+    rep = raw.get("import_repair", {})
+    for key in ("tolerance_m", "max_offset_m", "max_lift_m", "lift_smooth_s"):
+        if key in rep and not float(rep[key]) >= 0:
+            raise ConfigError(f"{path}: [import_repair] {key} must be >= 0, got {rep[key]!r}")
+    lift, tolerance = float(rep.get("max_lift_m", 0)), float(rep.get("tolerance_m", 0))
+    if rep.get("floor_lift") and lift <= tolerance:
+        raise ConfigError(f"{path}: [import_repair] max_lift_m must exceed tolerance_m")
+
+
 def config_from_raw(raw: dict[str, Any], path: str = "<config>") -> RetargetConfig:
     """Expand a raw config (mirror the left-side bodies, order chains parents-first)."""
+    _check_import(raw, path)
     entries: list[BodyMapEntry] = []
     for spec in raw.get("body", []):
         try:
