@@ -3,9 +3,11 @@
 Retargets the default fixtures (locomotion) and the hard fixtures (raised arms, spins, jumps,
 crouches; written to a temporary folder) in this process, one core. The limit is not a constant:
 it is the frame rate if every output frame cost exactly one evaluation of what any solve needs
-(forward kinematics of the configuration plus every task's error and Jacobian), timed on the same
-model and tasks in the same run. Reports frames/s per core, solves per frame and the ratio to the
-limit per group.
+(forward kinematics of the configuration plus every task's error and Jacobian through mink's task
+API), timed on the same model and tasks right after each clip, on that clip's own output frames,
+so a machine whose speed drifts between minutes moves the limit and the throughput together.
+Reports frames/s per core, solves per frame and the ratio to the limit per group, and the time of
+one solver iteration as the retargeter runs it and through ``mink.solve_ik`` on the same states.
 
     python benchmarks/retarget.py [--data DIR] [--clips N] [--hard-clips N] [--json out.json]
 """
@@ -38,19 +40,31 @@ from runlab.pipeline.sources.body_model import resolve_body_model_folder  # noqa
 from runlab.robot import load_g1  # noqa: E402
 
 
-def solver_iteration_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> float:
-    """Seconds of one bare ``mink.solve_ik`` + integrate at stored configurations."""
+def solver_iteration_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> dict[str, float]:
+    """Seconds of one solver iteration + integrate at stored configurations: the retargeter's
+    own solve (``ClipIK.lean_solver``) and ``mink.solve_ik`` on the same problem, interleaved."""
     cfg = ik.config.section("ik")
     tasks = [*ik.tasks, ik.posture]
     for task in ik.tasks:
         task.set_target_from_configuration(ik.configuration)
-    start = time.perf_counter()
-    for i in range(repeats):
-        ik.configuration.update(qpos[i % len(qpos)])
-        v = mink.solve_ik(ik.configuration, tasks, 0.02, cfg["solver"], damping=cfg["damping"],
-                          limits=ik.limits)  # fmt: skip
-        ik.configuration.integrate_inplace(v, 0.02)
-    return (time.perf_counter() - start) / repeats
+    lean = ik.lean_solver(ik.limits)
+    times = {"retargeter": 0.0, "mink.solve_ik": 0.0}
+    # Interleaved in blocks of configurations, never the same one twice in a row: the collision
+    # limit keeps the rows of the last configuration it saw.
+    block = max(2, min(50, len(qpos)))
+    for first in range(0, repeats, block):
+        for name in times:
+            for i in range(first, min(first + block, repeats)):
+                ik.configuration.update(qpos[i % len(qpos)])
+                start = time.perf_counter()
+                if name == "retargeter" and lean is not None:
+                    v = lean.solve(ik.configuration, [ik.posture], 0.02)
+                else:
+                    v = mink.solve_ik(ik.configuration, tasks, 0.02, cfg["solver"],
+                                      damping=cfg["damping"], limits=ik.limits)  # fmt: skip
+                ik.configuration.integrate_inplace(v, 0.02)
+                times[name] += time.perf_counter() - start
+    return {name: t / repeats for name, t in times.items()}
 
 
 def evaluation_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> float:
@@ -69,7 +83,7 @@ def evaluation_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> float:
 def retarget_group(jobs, source: Path, config, g1, ik: ClipIK, models, synthetic) -> dict:
     """Retarget ``jobs`` one after another; per-group throughput, solves and quality."""
     rows: list[dict[str, Any]] = []
-    frames, wall = 0, 0.0
+    frames, wall, limit_seconds = 0, 0.0, 0.0
     qpos = None
     for path, kind in jobs:
         job = ClipJob(path, clip_id_for(path, source), "", kind, config.raw, models, synthetic)
@@ -77,7 +91,11 @@ def retarget_group(jobs, source: Path, config, g1, ik: ClipIK, models, synthetic
         tic = time.perf_counter()
         result = retarget_human(human, config, g1, ik)
         wall += time.perf_counter() - tic
-        frames += result.motion.n_frames
+        n = result.motion.n_frames
+        frames += n
+        # The limit for this clip, timed now on its own frames (at most 300 of them, evenly).
+        sample = result.motion.qpos[np.linspace(0, n - 1, min(n, 300)).astype(int)]
+        limit_seconds += evaluation_cost(ik, sample, repeats=len(sample)) * n
         rows.append({"status": "ok", "metrics": result.metrics, "clip": job.clip_id})
         qpos = result.motion.qpos
     agg = aggregate(rows)
@@ -85,6 +103,7 @@ def retarget_group(jobs, source: Path, config, g1, ik: ClipIK, models, synthetic
     return {
         "clips": len(rows),
         "frames": frames,
+        "limit_frames_per_s": frames / limit_seconds,
         "throughput_frames_per_s_per_core": agg["throughput_frames_per_s_per_core"],
         "wall_frames_per_s_incl_metrics": frames / wall,
         "solves_per_frame": float(
@@ -130,28 +149,26 @@ def main() -> int:
             groups["hard"] = retarget_group(hard_jobs, hard_src, config, g1, ik, models, synthetic)
     qpos = groups["locomotion"].pop("last_qpos")
     groups.get("hard", {}).pop("last_qpos", None)
-    per_eval = evaluation_cost(ik, qpos)
     per_iter = solver_iteration_cost(ik, qpos)
-    limit_fps = 1.0 / per_eval
     report: dict[str, Any] = {
-        "evaluation_ms": per_eval * 1000,
-        "solver_iteration_ms": per_iter * 1000,
-        "limit_frames_per_s": limit_fps,
-        "limit": "one FK + task errors and Jacobians per output frame, timed in this run",
+        "solver_iteration_ms": {k: v * 1000 for k, v in per_iter.items()},
+        "limit": "one FK + task errors and Jacobians per output frame, timed after each clip on "
+                 "its own frames",
         "groups": {},
-    }
-    print(f"limit: one evaluation (FK + {len(ik.tasks) + 1} task errors and Jacobians) = "
-          f"{per_eval * 1000:.3f} ms -> {limit_fps:.0f} frames/s/core; a full solve iteration "
-          f"(with the QP) {per_iter * 1000:.3f} ms")  # fmt: skip
-    print(f"{'group':<11} {'clips':>5} {'frames':>7} {'frames/s/core':>14} {'x limit':>8} "
-          f"{'solves/frame':>13} {'worst clip':>11}")  # fmt: skip
+    }  # fmt: skip
+    print(
+        f"one solver iteration (QP included): {per_iter['retargeter'] * 1000:.3f} ms as the "
+        f"retargeter runs it, {per_iter['mink.solve_ik'] * 1000:.3f} ms through mink.solve_ik"
+    )
+    print(f"{'group':<11} {'clips':>5} {'frames':>7} {'frames/s/core':>14} {'limit':>7} "
+          f"{'x limit':>8} {'solves/frame':>13} {'worst clip':>11}")  # fmt: skip
     for name, g in groups.items():
-        fps = g["throughput_frames_per_s_per_core"]
+        fps, limit_fps = g["throughput_frames_per_s_per_core"], g["limit_frames_per_s"]
         g["ratio_to_limit"] = fps / limit_fps
-        g["solver_share_of_frame_time"] = per_iter * g["solves_per_frame"] * fps
+        g["solver_share_of_frame_time"] = per_iter["retargeter"] * g["solves_per_frame"] * fps
         solves, worst = g["solves_per_frame"], g["solves_per_frame_worst_clip"]
-        print(f"{name:<11} {g['clips']:>5} {g['frames']:>7} {fps:>14.0f} {fps / limit_fps:>8.3f} "
-              f"{solves:>13.2f} {worst:>11.2f}")  # fmt: skip
+        print(f"{name:<11} {g['clips']:>5} {g['frames']:>7} {fps:>14.0f} {limit_fps:>7.0f} "
+              f"{fps / limit_fps:>8.3f} {solves:>13.2f} {worst:>11.2f}")  # fmt: skip
         agg = g.pop("aggregate")
         g["quality"] = {k: v for k, v in agg.items() if isinstance(v, dict)}
         report["groups"][name] = g

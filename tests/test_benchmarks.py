@@ -115,8 +115,10 @@ def test_retarget_benchmark_runs_against_its_in_run_limit(tmp_path, small_data):
         g = result["groups"][group]
         assert g["clips"] == 1 and g["solves_per_frame"] >= 1
         assert g["ratio_to_limit"] == pytest.approx(
-            g["throughput_frames_per_s_per_core"] / result["limit_frames_per_s"]
+            g["throughput_frames_per_s_per_core"] / g["limit_frames_per_s"]
         )
+        assert 0 < g["ratio_to_limit"] < 1  # nothing beats one evaluation per frame
+    assert set(result["solver_iteration_ms"]) == {"retargeter", "mink.solve_ik"}
     assert all(t["ok"] for t in result["targets_locomotion"])
 
 

@@ -23,6 +23,7 @@ from runlab.pipeline.retarget.ik_limits import (
     FrameStepLimit,
     StepCollisionAvoidanceLimit,
 )
+from runlab.pipeline.retarget.ik_qp import FrameTaskStack, LeanSolver
 from runlab.pipeline.retarget.support import convex_hull, nearest_inside, shrink
 from runlab.pipeline.retarget.targets import IKTargets
 from runlab.robot import G1, match_joints, resolve_model_path
@@ -67,6 +68,7 @@ class ClipIK:
             mink.FrameTask(b.robot, "body", b.position_cost, b.orientation_cost, lm_damping=1.0)
             for b in (config.bodies[i] for i in self.active)
         ]
+        self.frames = FrameTaskStack(self.model, self.tasks)  # evaluated together by the solve
         self.base_costs = np.array([config.bodies[i].position_cost for i in self.active])
         self.posture = mink.PostureTask(self.model, cost=posture_costs(cfg, g1, self.model.nv))
         self.posture.set_target(g1.default_qpos(cfg["posture_pose"]))
@@ -180,6 +182,13 @@ class ClipIK:
             float(cfg.get("arm_branch_min_elevation_deg", 70.0)),
         )  # fmt: skip
 
+    def lean_solver(self, limits: list) -> LeanSolver | None:
+        """The solve the frames use: mink's problem with these limits, assembled lean
+        (``ik_qp``), when the [ik] solver is DAQP; None for another solver (``mink.solve_ik``)."""
+        if self.config.section("ik")["solver"] != "daqp":
+            return None
+        return LeanSolver(self.model, self.frames, limits, self.config.section("ik")["damping"])
+
     def _too_close(self) -> bool:
         bound = self.limits[2].compute_qp_inequalities(self.configuration, 1.0).h
         return bool(bound is not None and np.any(bound <= 0.0))
@@ -205,6 +214,7 @@ class ClipIK:
         )
         step = FrameStepLimit(self.model, frame_speed, dt)
         limits = [*self.limits, step]
+        lean = self.lean_solver(limits)
         self.configuration.update(self._initial_qpos(targets))
         qpos = np.empty((n, self.model.nq))
         velocity = np.zeros(self.model.nv)
@@ -230,16 +240,21 @@ class ClipIK:
                     self.configuration.update(qpos[t - 1])
             step.set_previous(qpos[t - 1] if t > 0 else None)
             if t > 0:
-                self.configuration.update(step.band(self.configuration.q))
+                banded = step.band(self.configuration.q)
+                if not np.array_equal(banded, self.configuration.data.qpos):
+                    self.configuration.update(banded)
             budget = cfg["max_iterations"] * (5 if t == 0 else 1)
             for it in range(budget):
                 tic = time.perf_counter()
-                frame_tasks = [*tasks, self.com] if self._com_target(targets.contacts[t]) else tasks
+                extra: list[mink.Task] = [self.com] if self._com_target(targets.contacts[t]) else []
                 if arm_task:
-                    frame_tasks = [*frame_tasks, self.arm_posture]
+                    extra.append(self.arm_posture)
                 try:
-                    v = mink.solve_ik(self.configuration, frame_tasks, dt, cfg["solver"],
-                                      damping=cfg["damping"], limits=limits)  # fmt: skip
+                    if lean is not None:
+                        v = lean.solve(self.configuration, [self.posture, *extra], dt)
+                    else:  # another QP solver: mink's own assembly, through qpsolvers
+                        v = mink.solve_ik(self.configuration, [*tasks, *extra], dt, cfg["solver"],
+                                          damping=cfg["damping"], limits=limits)  # fmt: skip
                 except mink.NoSolutionFound as exc:
                     raise IKDivergedError(f"frame {t}: QP infeasible ({exc})") from exc
                 self.configuration.integrate_inplace(v, dt)

@@ -9,16 +9,65 @@ from mink.limits.limit import Constraint, Limit
 
 
 class StepCollisionAvoidanceLimit(mink.CollisionAvoidanceLimit):
-    """mink's collision avoidance with its bound in step units.
+    """mink's collision avoidance with its bound in step units, and only its active rows.
 
     mink 1.3's QP variable is the step Δq, but this limit's bound is ``gain * (d - d_min) / dt``:
     a velocity. At 50 Hz that lets two geoms close 42 times the gap in one step, so nothing is
-    avoided. Evaluating it with dt = 1 gives the intended ``gain * (d - d_min)`` per step.
+    avoided. Here the bound is the intended ``gain * (d - d_min)`` per step. mink also returns a
+    row for every pair, those out of range with an infinite bound; here only the pairs within
+    the detection distance give rows (the same feasible set, fewer rows to build and solve).
     """
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._memo_qpos: np.ndarray | None = None
+        self._memo: Constraint | None = None
+        self._bodies = self.model.geom_bodyid
+
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+        """The rows at this configuration; asked twice at one configuration (the warm start's
+        margin check, then the first solve of the frame), they are computed once."""
         del dt
-        return super().compute_qp_inequalities(configuration, 1.0)
+        qpos = configuration.data.qpos
+        if (
+            self._memo is not None
+            and self._memo_qpos is not None
+            and np.array_equal(qpos, self._memo_qpos)
+        ):
+            return self._memo
+        self._memo = self._rows(configuration.data)
+        self._memo_qpos = qpos.copy()
+        return self._memo
+
+    def _rows(self, data: mujoco.MjData) -> Constraint:
+        model, nv = self.model, self.model.nv
+        distmax = self.collision_detection_distance
+        fromto = self._fromto
+        candidates: np.ndarray | range = range(self.max_num_contacts)
+        if self.broadphase and self.max_num_contacts >= self.broadphase_min_pairs:
+            candidates = self._broadphase_survivors(data)
+        found: list[tuple[float, np.ndarray, int, int]] = []
+        for idx in candidates:
+            g1, g2 = self.geom_id_pairs[idx]
+            dist = mujoco.mj_geomDistance(model, data, g1, g2, distmax, fromto)
+            if abs(dist - distmax) >= 1e-12:
+                found.append((dist, fromto.copy(), g1, g2))
+        g = np.empty((len(found), nv))
+        h = np.empty(len(found))
+        jac1, jac2 = self._jac1, self._jac2
+        for row, (dist, ft, g1, g2) in enumerate(found):
+            normal = ft[3:] - ft[:3]
+            length = float(np.sqrt(normal @ normal))
+            normal = normal / length if length >= 1e-15 else np.array([1.0, 0.0, 0.0])
+            mujoco.mj_jac(model, data, jac2, None, ft[3:], self._bodies[g2])
+            mujoco.mj_jac(model, data, jac1, None, ft[:3], self._bodies[g1])
+            sign = -1.0 if dist >= 0 else 1.0
+            g[row] = sign * (normal @ (jac2 - jac1))
+            gap = self.gain * (dist - self.minimum_distance_from_collisions)
+            h[row] = (gap if dist > self.minimum_distance_from_collisions else 0.0) + (
+                self.bound_relaxation
+            )
+        return Constraint(G=g, h=h)
 
 
 class FloorLimit(Limit):
@@ -33,25 +82,34 @@ class FloorLimit(Limit):
     ):
         self.model = model
         self.height = height
-        self.points: list[tuple[int, np.ndarray]] = []
+        bodies, local = [], []
         for body, points in sole_points.items():
             bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
             if bid < 0:
                 raise ValueError(f"FloorLimit: the model has no body {body!r}")
-            self.points += [(bid, np.asarray(p, dtype=np.float64)) for p in points]
-        self._jacp = np.empty((3, model.nv))
+            pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+            bodies += [bid] * len(pts)
+            local.append(pts)
+        self.bodies = np.array(bodies)
+        self._feet = sorted(set(bodies), key=bodies.index)
+        self._local = np.concatenate(local)  # (P, 3) each point in its body's frame
+        self._foot_of = np.array([self._feet.index(b) for b in bodies])
+        self._jacp = np.empty((len(self._feet), 3, model.nv))
+        self._jacr = np.empty((len(self._feet), 3, model.nv))
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+        """One body Jacobian per foot: a point's vertical velocity is the body's plus
+        ``(w x r)_z = w_x r_y - w_y r_x`` for its offset ``r`` from the body origin."""
         del dt
         data = configuration.data
-        g = np.empty((len(self.points), self.model.nv))
-        h = np.empty(len(self.points))
-        for row, (bid, local) in enumerate(self.points):
-            world = data.xpos[bid] + data.xmat[bid].reshape(3, 3) @ local
-            mujoco.mj_jac(self.model, data, self._jacp, None, world, bid)
-            g[row] = -self._jacp[2]
-            h[row] = world[2] - self.height
-        return Constraint(G=g, h=h)
+        rot = data.xmat[self.bodies].reshape(-1, 3, 3)
+        offset = np.einsum("pij,pj->pi", rot, self._local)  # world-aligned offsets
+        for f, bid in enumerate(self._feet):
+            mujoco.mj_jacBody(self.model, data, self._jacp[f], self._jacr[f], bid)
+        jp, jr = self._jacp[self._foot_of], self._jacr[self._foot_of]
+        jz = jp[:, 2] + offset[:, 1:2] * jr[:, 0] - offset[:, 0:1] * jr[:, 1]
+        height = data.xpos[self.bodies, 2] + offset[:, 2] - self.height
+        return Constraint(G=-jz, h=height)
 
 
 class FrameStepLimit(Limit):
@@ -86,6 +144,15 @@ class FrameStepLimit(Limit):
         lo, hi = self.previous - self.max_step, self.previous + self.max_step
         out[self.qpos_index] = np.clip(out[self.qpos_index], lo, hi)
         return out
+
+    def bounds(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The same band as per-DOF step bounds ``(dofs, lower, upper)``; None before a frame."""
+        if self.previous is None:
+            return None
+        moved = configuration.data.qpos[self.qpos_index] - self.previous
+        return self.dofs, -(self.max_step + moved), self.max_step - moved
 
     def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
         del dt

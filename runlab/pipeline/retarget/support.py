@@ -11,25 +11,30 @@ import numpy as np
 
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise hull vertices of planar ``points`` (K, 2) (Andrew's monotone chain)."""
-    p = np.unique(np.asarray(points, dtype=np.float64), axis=0)
+    """Counter-clockwise hull vertices of planar ``points`` (K, 2) (Andrew's monotone chain).
+
+    On Python floats: the IK asks for the hull of ten sole points at every solver iteration in
+    double support, where per-element NumPy arithmetic would cost more than the solve's QP."""
+    p: list[tuple[float, float]] = sorted(
+        {(x, y) for x, y in np.asarray(points, dtype=np.float64).reshape(-1, 2).tolist()}
+    )
     if len(p) <= 2:
-        return p
+        return np.array(p, dtype=np.float64).reshape(-1, 2)
 
     def cross(o, a, b) -> float:
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
-    lower: list[np.ndarray] = []
+    lower: list[tuple[float, float]] = []
     for q in p:
         while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
             lower.pop()
         lower.append(q)
-    upper: list[np.ndarray] = []
-    for q in p[::-1]:
+    upper: list[tuple[float, float]] = []
+    for q in reversed(p):
         while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
             upper.pop()
         upper.append(q)
-    return np.array(lower[:-1] + upper[:-1])
+    return np.array(lower[:-1] + upper[:-1], dtype=np.float64)
 
 
 def shrink(hull: np.ndarray, factor: float) -> np.ndarray:
@@ -57,20 +62,27 @@ def signed_distance(point: np.ndarray, hull: np.ndarray) -> float:
 
 
 def nearest_inside(point: np.ndarray, hull: np.ndarray) -> np.ndarray:
-    """``point`` (2,) itself when inside the polygon, else the nearest point of its boundary."""
-    point = np.asarray(point, dtype=np.float64)[:2]
-    if len(hull) >= 3 and signed_distance(point, hull) >= 0:
-        return point
-    if len(hull) == 1:
-        return hull[0].copy()
-    best, best_d = hull[0], np.inf
-    for i in range(len(hull)):
-        a, b = hull[i], hull[(i + 1) % len(hull)]
-        q = _project(point, a, b)
-        d = float(np.linalg.norm(point - q))
+    """``point`` (2,) itself when inside the polygon, else the nearest point of its boundary
+    (on Python floats, as ``convex_hull``: it runs at every IK iteration in double support)."""
+    px, py = (float(v) for v in np.asarray(point, dtype=np.float64)[:2])
+    verts = np.asarray(hull, dtype=np.float64).reshape(-1, 2).tolist()
+    n = len(verts)
+    edges = [(verts[i], verts[(i + 1) % n]) for i in range(n)]
+    if n >= 3 and all((b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]) >= 0
+                      for a, b in edges):  # fmt: skip
+        return np.array([px, py])
+    if n == 1:
+        return np.array(verts[0], dtype=np.float64)
+    best, best_d = (verts[0][0], verts[0][1]), np.inf
+    for a, b in edges:
+        ex, ey = b[0] - a[0], b[1] - a[1]
+        denom = ex * ex + ey * ey
+        t = 0.0 if denom == 0 else min(max(((px - a[0]) * ex + (py - a[1]) * ey) / denom, 0.0), 1.0)
+        qx, qy = a[0] + t * ex, a[1] + t * ey
+        d = (px - qx) ** 2 + (py - qy) ** 2
         if d < best_d:
-            best, best_d = q, d
-    return np.asarray(best, dtype=np.float64)
+            best, best_d = (qx, qy), d
+    return np.array(best, dtype=np.float64)
 
 
 def com_over_support(com_xy: np.ndarray, sole_points_xy: np.ndarray) -> float:
