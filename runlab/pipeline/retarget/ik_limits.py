@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import mink
 import mujoco
 import numpy as np
@@ -18,7 +20,7 @@ class StepCollisionAvoidanceLimit(mink.CollisionAvoidanceLimit):
     the detection distance give rows (the same feasible set, fewer rows to build and solve).
     """
 
-    def __init__(self, *args, **kwargs):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._memo_qpos: np.ndarray | None = None
         self._memo: Constraint | None = None
