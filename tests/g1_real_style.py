@@ -80,14 +80,18 @@ def _dipped(motion: RobotMotion, depth: float) -> RobotMotion:
 
 
 def write_real_style_clips(small_data: Path, out: Path, g1: G1) -> dict[str, RobotMotion]:
-    """``out/WalkandStyle/*.npz``: hands past the hips, a sole rolling through the floor (both
-    to keep), an arm into the torso and a foot deep through the floor (both to reject)."""
+    """``out/WalkandStyle/*.npz``: hands past the hips, a sole rolling through the floor (and a
+    milder take of each: all four to keep), an arm into the torso and a foot deep through the
+    floor (both to reject)."""
     walk = retargeted_walk(small_data, out.parent / f"{out.name}_scratch", g1)
     t = np.arange(walk.n_frames) / FPS
     swing = 0.5 * (1 - np.cos(2 * np.pi * ARM_SWING_HZ * t))  # 0..1, hands at the hips at 1
     clips = {
         "walk_hands_at_hips": _set_arms(walk, g1, PAST_HIP, swing),
         "walk_sole_through_floor": _dipped(walk, DIP_M),
+        # two more takes to keep, so that a CMG split has motions for train, val and test
+        "walk_hands_half_way": _set_arms(walk, g1, PAST_HIP, 0.5 * swing),
+        "walk_sole_through_floor_lightly": _dipped(walk, DIP_M / 2),
         "walk_arm_into_torso": _set_arms(walk, g1, INTO_TORSO, np.ones_like(t)),
         "walk_foot_deep_in_floor": _dipped(walk, DEEP_DIP_M),
     }

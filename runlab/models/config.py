@@ -138,6 +138,16 @@ class TrainConfig:
     standing_settle_clips: int = 0
     standing_settle_offset_rad: float = 0.05
     standing_settle_tau_s: float = 0.3
+    # Synthetic starts from the standing frame into every clip that does not open still: a hold
+    # (s) under the joined frame's command, a minimum-jerk fade (s; 0: off), then the clip
+    # followed (s) (runlab/models/start_clips.py).
+    start_hold_s: float = 0.3
+    start_blend_s: float = 0.0
+    start_follow_s: float = 2.0
+    # Walking clips (mean gait speed <= slow_max_speed, no flight phase) also played slower by
+    # each factor: gait cycles at slow commands (runlab/models/slow_clips.py); empty: off.
+    slow_factors: tuple[float, ...] = ()
+    slow_max_speed: float = 1.2
     val_windows: int = 512
     threads: int = 1  # torch intra-op threads (0: the free cores; runlab/threads.py)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
@@ -312,6 +322,18 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
     if cfg.train.standing_settle_clips < 0 or cfg.train.standing_settle_tau_s <= 0:
         raise ConfigError(
             f"{where} [train] standing_settle_clips must be >= 0 and standing_settle_tau_s > 0"
+        )
+    t = cfg.train
+    if t.start_hold_s < 0 or t.start_blend_s < 0 or t.start_follow_s < 0:
+        raise ConfigError(
+            f"{where} [train] start_hold_s, start_blend_s and start_follow_s must be >= 0 "
+            f"(start_blend_s = 0: no start clips), got {t.start_hold_s}, {t.start_blend_s}, "
+            f"{t.start_follow_s}"
+        )
+    if any(not f > 1.0 for f in t.slow_factors) or t.slow_max_speed <= 0:
+        raise ConfigError(
+            f"{where} [train] slow_factors must be > 1 (times slower) and slow_max_speed > 0, "
+            f"got {list(t.slow_factors)} and {t.slow_max_speed}"
         )
     if not 0.0 <= cfg.train.ema_decay < 1.0:
         raise ConfigError(f"{where} [train] ema_decay must be in [0, 1), got {cfg.train.ema_decay}")

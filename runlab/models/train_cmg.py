@@ -41,6 +41,8 @@ from runlab.models.long_rollout import free_rollout, tail_statistics_loss
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 from runlab.models.selection import StabilityCheck, validation_realism
+from runlab.models.slow_clips import with_slow_clips
+from runlab.models.start_clips import with_start_clips
 
 console = Console()
 
@@ -254,6 +256,16 @@ class Trainer:
                 train, anchor, tc.standing_settle_clips, 6 * tc.standing_settle_tau_s + 1.0,
                 tc.standing_settle_offset_rad, tc.standing_settle_tau_s, seed,
             )  # fmt: skip
+        self.start_clips = 0
+        if tc.start_blend_s > 0:
+            train, self.start_clips = with_start_clips(
+                train, anchor, tc.start_hold_s, tc.start_blend_s, tc.start_follow_s
+            )
+        self.slow_clips = 0
+        if tc.slow_factors:
+            train, self.slow_clips = with_slow_clips(
+                train, tuple(tc.slow_factors), tc.slow_max_speed
+            )
         self.train_w = make_windows(train, tc.rollout + 1)
         self.val_clips = split.val
         self.val_w = make_windows(split.val, tc.rollout + 1)
@@ -596,4 +608,9 @@ class Trainer:
             self.sampler_report,
             time.perf_counter() - start,
             resumed,
+            {
+                k: v
+                for k, v in (("start_clips", self.start_clips), ("slow_clips", self.slow_clips))
+                if v
+            },
         )

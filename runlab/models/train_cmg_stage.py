@@ -91,6 +91,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
                     "resumed_from_epoch": result.resumed_from,
                     "final": {k: last.get(k) for k in ("train_mse", "val_teacher", "val_rollout")},
                     "history": result.history,
+                    **result.extra,
                 }
             )
     onnx = None
