@@ -86,3 +86,21 @@ def test_a_motion_whose_legs_stand_still_has_no_amplitude_rather_than_an_infinit
     rows = fd_by_motion(gen, clips, [c.motion for c in clips.clips], cfg, seed=0)
     row = next(r for r in rows if r["motion"] == clip.clip_id)
     assert np.isnan(row["leg_amplitude"]) and row["data_leg_std"] < 1e-12
+
+
+def test_training_data_at_the_test_commands_is_scored_like_a_generator(tmp_path):
+    """The data reference: training frames drawn at the test frames' commands. Drawn from the
+    held-out clips themselves it is the spread between clips that share a command (the
+    synthetic clips' jittered styles); drawn from a training set whose legs are held still, it
+    is far above that."""
+    from runlab.models.realism import command_matched_frames
+
+    gen, held, cfg = _setup(tmp_path)
+    covered = frame_fd(gen, held, command_matched_frames(held, held, seed=0), cfg, seed=0)
+    assert 1.0 < covered.ratio < 10.0
+    other = ClipArrays(
+        tuple(dataclasses.replace(c, joint_pos=_damped(c.motion, 0.0)[:, :29]) for c in held.clips),
+        held.fps, held.joint_names,
+    )  # fmt: skip
+    away = frame_fd(gen, held, command_matched_frames(other, held, seed=0), cfg, seed=0)
+    assert away.ratio > 2 * covered.ratio

@@ -30,7 +30,7 @@ from runlab.models.metrics import (
     l_rec,
     window_features,
 )
-from runlab.models.realism import clip_rollouts, fd_by_motion, frame_fd
+from runlab.models.realism import clip_rollouts, command_matched_frames, fd_by_motion, frame_fd
 from runlab.models.rollout import rollout
 from runlab.models.selection import judge_from_standing, validation_commands
 from runlab.models.stability import (
@@ -134,6 +134,7 @@ def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dic
     trajs = clip_rollouts(gen, test, samples, seed)
     win, stride = _windows(cfg)
     frame = frame_fd(gen, test, trajs, cfg, seed)
+    data = frame_fd(gen, test, command_matched_frames(ref.split.train, test, seed), cfg, seed)
     r_feats, r_whalf = [], []
     for clip in test.clips:
         f = window_features(clip.joint_pos[drop:], cfg.fps, win, stride)
@@ -150,6 +151,7 @@ def fd_metrics(gen: Generator, ref: Reference, cfg: CMGConfig, seed: int) -> dic
             "reference_pool": sum(c.frames - drop for c in test.clips),
             "rollouts": len(trajs),
             "by_motion": fd_by_motion(gen, test, trajs, cfg, seed),
+            "training_data": data.as_dict(),
         },
         "fd_win": {**window.as_dict(), "generated_pool": len(gf), "reference_pool": len(rf)},
     }

@@ -53,6 +53,36 @@ def split_fd(gen: Generator, clips: ClipArrays, cfg: CMGConfig, seed: int) -> FD
     return frame_fd(gen, clips, clip_rollouts(gen, clips, samples, seed), cfg, seed)
 
 
+NEAREST_COMMANDS = 25  # training frames per test frame to draw from
+
+
+def command_matched_frames(
+    train: ClipArrays, test: ClipArrays, seed: int, k: int = NEAREST_COMMANDS
+) -> list[np.ndarray]:
+    """Per test clip, for each of its frames a training frame drawn at random from the ``k``
+    with the nearest command (the command box's axes scaled by the training commands' std).
+
+    Scored by ``frame_fd`` like a generator's rollouts, these say how close the training data
+    itself comes to the held-out motions under their commands: a conditional generator that
+    reproduced its training data exactly would score this. A test motion no training clip
+    resembles (another take's arm style, a gait only its mirror covers) shows here, not only
+    in the generator's number."""
+    from scipy.spatial import cKDTree
+
+    commands = np.concatenate([c.command for c in train.clips])
+    motion = np.concatenate([c.motion for c in train.clips])
+    scale = np.maximum(commands.std(axis=0), 1e-6)
+    tree = cKDTree(commands / scale)
+    rng = np.random.default_rng(seed)
+    out = []
+    for clip in test.clips:
+        _, idx = tree.query(clip.command / scale, k=min(k, len(commands)))
+        idx = np.asarray(idx).reshape(len(clip.command), -1)
+        pick = idx[np.arange(len(idx)), rng.integers(0, idx.shape[1], len(idx))]
+        out.append(motion[pick])
+    return out
+
+
 MIN_LEG_STD = 1e-3  # rad
 
 

@@ -11,6 +11,12 @@ ROWS: tuple[tuple[str, tuple[str, ...], str, str], ...] = (
     ("FD_frame", ("fd_frame", "fd"), ".3f", ""),
     ("FD_frame floor", ("fd_frame", "floor"), ".3f", ""),
     ("FD_frame / floor", ("fd_frame", "ratio"), ".2f", "×"),
+    (
+        "  training data at the test commands: FD_frame / floor",
+        ("fd_frame", "training_data", "ratio"),
+        ".2f",
+        "×",
+    ),
     ("FD_win", ("fd_win", "fd"), ".2f", ""),
     ("FD_win floor", ("fd_win", "floor"), ".2f", ""),
     ("L_rec h=1", ("l_rec", "h1"), ".2e", "rad²"),
