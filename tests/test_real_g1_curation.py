@@ -94,7 +94,7 @@ def test_the_whole_chain_trains_on_the_kept_real_style_clips(real_style, tmp_pat
     root = tmp_path / "data"
     shutil.copytree(store, root / "store")
     sets = [*FAST, 'models=["cmg"]', "eval.grid=data", "train.selection.seconds=0",
-            "train.start_blend_s=1.0"]  # fmt: skip
+            "train.start_clips=all"]  # fmt: skip
     ctx = StageContext(root, {"set": sets, "seeds": "0"})
     cmg = get_stage("train-cmg").run(ctx)
     write_summary(ctx, "train-cmg", cmg)

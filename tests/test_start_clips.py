@@ -52,19 +52,30 @@ def test_clips_that_open_still_and_clips_too_short_get_no_start():
     assert added == 0 and out.clips == data.clips
 
 
-def test_a_slowed_walk_has_the_same_path_at_a_fraction_of_the_speed():
-    from runlab.models.slow_clips import slowed, with_slow_clips
+def test_the_standing_frame_is_one_the_pd_can_hold():
+    """The stillest still frame unless it falls under zero residual; then the next that holds;
+    the robot's default pose when none does."""
+    from runlab.models.data import Split
+    from runlab.models.train_cmg import standing_frame
+    from runlab.robot import load_g1
 
-    walk = _gait(4.0)
-    slow = slowed(walk, 2.0)
-    assert len(slow.joint_pos) == 2 * (len(walk.joint_pos) - 1) + 1
-    np.testing.assert_allclose(slow.joint_pos[::2], walk.joint_pos)  # the same poses, in order
-    np.testing.assert_allclose(slow.command, 0.5 * walk.command[:1].repeat(len(slow.command), 0))
-    fd = np.gradient(slow.joint_pos, 1 / FPS, axis=0)[2:-2]
-    assert np.abs(fd - slow.joint_vel[2:-2]).max() < 0.05 * np.abs(slow.joint_vel).max()
-    jog = _gait(4.0, phase=0.5)
-    jog.contact[::3] = 0.0  # both feet off in a third of the frames: a flight phase
-    fast = Clip("fast", walk.joint_pos, walk.joint_vel, 3.0 * walk.command, walk.contact)
-    data = ClipArrays((walk, jog, fast), FPS, (), {})
-    out, added = with_slow_clips(data, (1.5, 2.0), max_speed=1.2)
-    assert added == 2 and [c.clip_id for c in out.clips[3:]] == ["gait0.0@slow1.5", "gait0.0@slow2"]
+    g1 = load_g1()
+    names, default = g1.joint_names, g1.default_qpos()[7:]
+    straight = default.copy()  # straight knees, hips and ankles at zero: falls in about a second
+    for side in ("left", "right"):
+        for joint, value in (("knee", 0.05), ("hip_pitch", 0.0), ("ankle_pitch", 0.0)):
+            straight[names.index(f"{side}_{joint}_joint")] = value
+
+    def still_clip(name: str, pose: np.ndarray, speed: float) -> Clip:
+        q = np.repeat(pose[None], 50, axis=0)
+        return Clip(name, q, np.full_like(q, speed), np.zeros((50, 3)), np.ones((50, 2)))
+
+    def split(*clips: Clip) -> Split:
+        data = ClipArrays(clips, FPS, names, {})
+        return Split(data, data, data)
+
+    both = split(still_clip("straight", straight, 0.0), still_clip("bent", default, 0.01))
+    np.testing.assert_allclose(standing_frame(both)[:NUM_JOINTS], straight)  # unchecked
+    np.testing.assert_allclose(standing_frame(both, hold_s=5.0)[:NUM_JOINTS], default)
+    fallback = standing_frame(split(still_clip("straight", straight, 0.0)), hold_s=5.0)
+    np.testing.assert_allclose(fallback, np.concatenate([default, np.zeros(NUM_JOINTS)]))

@@ -119,6 +119,9 @@ class SelectionConfig:
     keep_candidates: bool = False  # also export every candidate epoch (epochs/epoch_NNN.pt)
 
 
+START_CLIPS = ("auto", "all", "off")
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     epochs: int = 12
@@ -133,21 +136,22 @@ class TrainConfig:
     input_noise: float = 0.02  # Gaussian std on the motion input, z units
     ema_decay: float = 0.0  # validate and export a moving average of the weights (0: off)
     standing_anchor_s: float = 0.0  # a training clip of the standing frame held still (0: off)
+    # the standing frame must stand this long under zero residual, else the next stillest, else
+    # the robot's default pose (0: the stillest frame, unchecked)
+    standing_hold_s: float = 0.0
     # Clips that start at the standing frame plus a random joint offset (std in rad) and settle
     # back to it under the zero command (runlab/models/train_cmg.py): standing an attractor.
     standing_settle_clips: int = 0
     standing_settle_offset_rad: float = 0.05
     standing_settle_tau_s: float = 0.3
-    # Synthetic starts from the standing frame into every clip that does not open still: a hold
-    # (s) under the joined frame's command, a minimum-jerk fade (s; 0: off), then the clip
-    # followed (s) (runlab/models/start_clips.py).
-    start_hold_s: float = 0.3
-    start_blend_s: float = 0.0
+    # Synthetic starts from the standing frame into every clip that does not open still
+    # (runlab/models/start_clips.py): "auto" when the standing frame is the robot's default pose
+    # (no data frame held: the data then has no way out of it), "all", or "off"; a hold (s)
+    # under the joined frame's command, a minimum-jerk fade (s), then the clip followed (s).
+    start_clips: str = "off"
+    start_hold_s: float = 0.0
+    start_blend_s: float = 1.0
     start_follow_s: float = 2.0
-    # Walking clips (mean gait speed <= slow_max_speed, no flight phase) also played slower by
-    # each factor: gait cycles at slow commands (runlab/models/slow_clips.py); empty: off.
-    slow_factors: tuple[float, ...] = ()
-    slow_max_speed: float = 1.2
     val_windows: int = 512
     threads: int = 1  # torch intra-op threads (0: the free cores; runlab/threads.py)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
@@ -317,6 +321,8 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
             f"{where} [train.sampler] feature must be one of {SAMPLER_FEATURES}, "
             f"not {cfg.train.sampler.feature!r}"
         )
+    if cfg.train.standing_hold_s < 0:
+        raise ConfigError(f"{where} [train] standing_hold_s must be >= 0 (0: unchecked)")
     if cfg.train.standing_anchor_s < 0:
         raise ConfigError(f"{where} [train] standing_anchor_s must be >= 0")
     if cfg.train.standing_settle_clips < 0 or cfg.train.standing_settle_tau_s <= 0:
@@ -324,16 +330,14 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
             f"{where} [train] standing_settle_clips must be >= 0 and standing_settle_tau_s > 0"
         )
     t = cfg.train
-    if t.start_hold_s < 0 or t.start_blend_s < 0 or t.start_follow_s < 0:
+    if t.start_clips not in START_CLIPS:
         raise ConfigError(
-            f"{where} [train] start_hold_s, start_blend_s and start_follow_s must be >= 0 "
-            f"(start_blend_s = 0: no start clips), got {t.start_hold_s}, {t.start_blend_s}, "
-            f"{t.start_follow_s}"
+            f"{where} [train] start_clips must be one of {START_CLIPS}, not {t.start_clips!r}"
         )
-    if any(not f > 1.0 for f in t.slow_factors) or t.slow_max_speed <= 0:
+    if t.start_hold_s < 0 or t.start_blend_s <= 0 or t.start_follow_s < 0:
         raise ConfigError(
-            f"{where} [train] slow_factors must be > 1 (times slower) and slow_max_speed > 0, "
-            f"got {list(t.slow_factors)} and {t.slow_max_speed}"
+            f"{where} [train] start_hold_s and start_follow_s must be >= 0 and start_blend_s > 0, "
+            f"got {t.start_hold_s}, {t.start_blend_s}, {t.start_follow_s}"
         )
     if not 0.0 <= cfg.train.ema_decay < 1.0:
         raise ConfigError(f"{where} [train] ema_decay must be in [0, 1), got {cfg.train.ema_decay}")

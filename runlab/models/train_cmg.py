@@ -41,7 +41,6 @@ from runlab.models.long_rollout import free_rollout, tail_statistics_loss
 from runlab.models.normalization import Normalizer
 from runlab.models.schedule import lr_factor, phase_name, student_probability
 from runlab.models.selection import StabilityCheck, validation_realism
-from runlab.models.slow_clips import with_slow_clips
 from runlab.models.start_clips import with_start_clips
 
 console = Console()
@@ -102,22 +101,52 @@ def generated_rollout_mse(
     return total / (motion.shape[1] - 1)
 
 
-def standing_frame(split: Split) -> np.ndarray:
-    """The stillest training frame with a (near) zero command; the robot's default pose if none."""
-    best, best_score = None, np.inf
+STANDING_CANDIDATES = 8  # the stillest frames (one per clip) tried by the hold check
+
+
+def standing_frame(split: Split, hold_s: float = 0.0) -> np.ndarray:
+    """The frame of :func:`standing_choice`."""
+    return standing_choice(split, hold_s)[0]
+
+
+def standing_choice(split: Split, hold_s: float = 0.0) -> tuple[np.ndarray, bool]:
+    """The stillest training frame with a (near) zero command, and True; the robot's default
+    pose and False if none.
+
+    With ``hold_s`` > 0, the stillest of the clips' stillest frames that the policy simulator's
+    PD holds for ``hold_s`` with zero residual (``runlab/sim/feasibility.py``), and the default
+    pose when none does: real G1 takes stand with straight knees and the feet unevenly rolled,
+    balanced by the robot's own controller, and a prior whose standing reference falls in a
+    second gives the residual policy nothing to start from."""
+    candidates: list[tuple[float, np.ndarray]] = []
     for clip in split.train.clips:
         still = np.linalg.norm(clip.command, axis=1) < 0.05
         if still.any():
-            score = np.linalg.norm(clip.joint_vel, axis=1)
-            score = np.where(still, score, np.inf)
+            score = np.where(still, np.linalg.norm(clip.joint_vel, axis=1), np.inf)
             i = int(np.argmin(score))
-            if score[i] < best_score:
-                best, best_score = clip.motion[i], score[i]
-    if best is not None:
-        return best
+            candidates.append((float(score[i]), clip.motion[i]))
+    candidates.sort(key=lambda c: c[0])
+    if candidates and hold_s <= 0:
+        return candidates[0][1], True
+    if candidates:
+        held = _held(np.stack([m for _, m in candidates[:STANDING_CANDIDATES]]), hold_s)
+        if held.any():
+            return candidates[int(np.argmax(held))][1], True
     from runlab.robot import load_g1
 
-    return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)])
+    return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)]), False
+
+
+def _held(frames: np.ndarray, seconds: float) -> np.ndarray:
+    """(K,) whether each pose, held still, stands ``seconds`` under zero residual."""
+    from runlab.sim.config import load_sim_config
+    from runlab.sim.feasibility import constant_references, track_references
+    from runlab.sim.model import build_sim_model
+
+    cfg = load_sim_config(["randomization.enabled=false"])
+    steps = max(2, round(seconds / cfg.control_dt))
+    refs = np.concatenate([constant_references(f, 1, steps) for f in frames])
+    return ~track_references(cfg, refs, sim=build_sim_model(cfg), nthread=1).fell
 
 
 def with_standing_anchor(train: ClipArrays, standing: np.ndarray, seconds: float) -> ClipArrays:
@@ -245,7 +274,8 @@ class Trainer:
             nc.command_box_min,
             nc.command_box_max,
         )
-        self.standing = torch.tensor(standing_frame(split), dtype=torch.float32)
+        standing, self.standing_from_data = standing_choice(split, tc.standing_hold_s)
+        self.standing = torch.tensor(standing, dtype=torch.float32)
         self.joint_names = split.train.joint_names
         train = split.train
         anchor = self.standing.double().numpy()
@@ -257,14 +287,9 @@ class Trainer:
                 tc.standing_settle_offset_rad, tc.standing_settle_tau_s, seed,
             )  # fmt: skip
         self.start_clips = 0
-        if tc.start_blend_s > 0:
+        if tc.start_clips == "all" or (tc.start_clips == "auto" and not self.standing_from_data):
             train, self.start_clips = with_start_clips(
                 train, anchor, tc.start_hold_s, tc.start_blend_s, tc.start_follow_s
-            )
-        self.slow_clips = 0
-        if tc.slow_factors:
-            train, self.slow_clips = with_slow_clips(
-                train, tuple(tc.slow_factors), tc.slow_max_speed
             )
         self.train_w = make_windows(train, tc.rollout + 1)
         self.val_clips = split.val
@@ -609,8 +634,7 @@ class Trainer:
             time.perf_counter() - start,
             resumed,
             {
-                k: v
-                for k, v in (("start_clips", self.start_clips), ("slow_clips", self.slow_clips))
-                if v
+                "standing": "data frame" if self.standing_from_data else "robot default pose",
+                "start_clips": self.start_clips,
             },
         )
