@@ -221,16 +221,21 @@ class ClipIK:
         iterations = np.zeros(n, dtype=np.int32)
         converged = np.zeros(n, dtype=bool)
         iter_time = 0.0
+        boosts = [0.0, 0.0]  # the feet's position-cost factors in force (0: not set yet)
         start = time.perf_counter()
         for t in range(n):
             for task, i in zip(self.tasks, self.active, strict=True):
-                task.set_target(mink.SE3(wxyz_xyz=poses[t, i]))
+                # a fresh SE3 over this frame's row of ``poses`` (never written): set_target's
+                # defensive copy would be one more per task and frame
+                task.transform_target_to_world = mink.SE3(wxyz_xyz=poses[t, i])
             arm_task = self._arm_frame_target(arm_plan, t)
             for s, side in enumerate(("left", "right")):
                 boost = 2.0 if targets.contacts[t, s] else 1.0
-                self.tasks[self.feet[side]].set_position_cost(
-                    self.base_costs[self.feet[side]] * boost
-                )
+                if boost != boosts[s]:  # the stance foot's position cost, set when it changes
+                    boosts[s] = boost
+                    self.tasks[self.feet[side]].set_position_cost(
+                        self.base_costs[self.feet[side]] * boost
+                    )
             if t > 0 and cfg.get("extrapolate_warm_start", True):
                 # Warm start: the previous solution moved on by the previous frame's velocity.
                 q_guess = self.configuration.integrate(velocity, dt)

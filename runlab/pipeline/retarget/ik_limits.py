@@ -48,27 +48,33 @@ class StepCollisionAvoidanceLimit(mink.CollisionAvoidanceLimit):
         candidates: np.ndarray | range = range(self.max_num_contacts)
         if self.broadphase and self.max_num_contacts >= self.broadphase_min_pairs:
             candidates = self._broadphase_survivors(data)
-        found: list[tuple[float, np.ndarray, int, int]] = []
+        dists: list[float] = []
+        points: list[np.ndarray] = []
+        bodies: list[tuple[int, int]] = []
         for idx in candidates:
             g1, g2 = self.geom_id_pairs[idx]
             dist = mujoco.mj_geomDistance(model, data, g1, g2, distmax, fromto)
             if abs(dist - distmax) >= 1e-12:
-                found.append((dist, fromto.copy(), g1, g2))
-        g = np.empty((len(found), nv))
-        h = np.empty(len(found))
-        jac1, jac2 = self._jac1, self._jac2
-        for row, (dist, ft, g1, g2) in enumerate(found):
-            normal = ft[3:] - ft[:3]
-            length = float(np.sqrt(normal @ normal))
-            normal = normal / length if length >= 1e-15 else np.array([1.0, 0.0, 0.0])
-            mujoco.mj_jac(model, data, jac2, None, ft[3:], self._bodies[g2])
-            mujoco.mj_jac(model, data, jac1, None, ft[:3], self._bodies[g1])
-            sign = -1.0 if dist >= 0 else 1.0
-            g[row] = sign * (normal @ (jac2 - jac1))
-            gap = self.gain * (dist - self.minimum_distance_from_collisions)
-            h[row] = (gap if dist > self.minimum_distance_from_collisions else 0.0) + (
-                self.bound_relaxation
-            )
+                dists.append(dist)
+                points.append(fromto.copy())
+                bodies.append((self._bodies[g1], self._bodies[g2]))
+        if not dists:
+            return Constraint(G=np.zeros((0, nv)), h=np.zeros(0))
+        # The rows together: per pair only the two point Jacobians are MuJoCo calls (crossed legs
+        # or arms at the torso give 50-70 rows, where per-row NumPy work cost 15 µs a row).
+        ft = np.array(points)  # (K, 6): the witness point on geom 1, then on geom 2
+        jac = np.empty((len(dists), 2, 3, nv))
+        for row, (b1, b2) in enumerate(bodies):
+            mujoco.mj_jac(model, data, jac[row, 0], None, ft[row, :3], b1)
+            mujoco.mj_jac(model, data, jac[row, 1], None, ft[row, 3:], b2)
+        normal = ft[:, 3:] - ft[:, :3]
+        length = np.linalg.norm(normal, axis=1, keepdims=True)
+        normal = np.where(length >= 1e-15, normal / np.maximum(length, 1e-300), [1.0, 0.0, 0.0])
+        d = np.asarray(dists)
+        sign = np.where(d >= 0, -1.0, 1.0)
+        g = sign[:, None] * np.einsum("ki,kin->kn", normal, jac[:, 1] - jac[:, 0])
+        d_min = self.minimum_distance_from_collisions
+        h = np.where(d > d_min, self.gain * (d - d_min), 0.0) + self.bound_relaxation
         return Constraint(G=g, h=h)
 
 
