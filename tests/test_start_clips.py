@@ -58,6 +58,7 @@ def test_the_standing_frame_is_one_the_pd_can_hold():
     from runlab.models.data import Split
     from runlab.models.train_cmg import standing_frame
     from runlab.robot import load_g1
+    from runlab.sim.feasibility import poses_hold
 
     g1 = load_g1()
     names, default = g1.joint_names, g1.default_qpos()[7:]
@@ -75,7 +76,7 @@ def test_the_standing_frame_is_one_the_pd_can_hold():
         return Split(data, data, data)
 
     both = split(still_clip("straight", straight, 0.0), still_clip("bent", default, 0.01))
-    np.testing.assert_allclose(standing_frame(both)[:NUM_JOINTS], straight)  # unchecked
-    np.testing.assert_allclose(standing_frame(both, hold_s=5.0)[:NUM_JOINTS], default)
-    fallback = standing_frame(split(still_clip("straight", straight, 0.0)), hold_s=5.0)
+    np.testing.assert_allclose(standing_frame(both, 5.0)[:NUM_JOINTS], straight)  # no check
+    np.testing.assert_allclose(standing_frame(both, 5.0, poses_hold)[:NUM_JOINTS], default)
+    fallback = standing_frame(split(still_clip("straight", straight, 0.0)), 5.0, poses_hold)
     np.testing.assert_allclose(fallback, np.concatenate([default, np.zeros(NUM_JOINTS)]))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -104,20 +105,26 @@ def generated_rollout_mse(
 STANDING_CANDIDATES = 8  # the stillest frames (one per clip) tried by the hold check
 
 
-def standing_frame(split: Split, hold_s: float = 0.0) -> np.ndarray:
+PoseCheck = Callable[[np.ndarray, float], np.ndarray]  # (K, 58) frames, seconds -> (K,) held
+
+
+def standing_frame(split: Split, hold_s: float = 0.0, holds: PoseCheck | None = None) -> np.ndarray:
     """The frame of :func:`standing_choice`."""
-    return standing_choice(split, hold_s)[0]
+    return standing_choice(split, hold_s, holds)[0]
 
 
-def standing_choice(split: Split, hold_s: float = 0.0) -> tuple[np.ndarray, bool]:
+def standing_choice(
+    split: Split, hold_s: float = 0.0, holds: PoseCheck | None = None
+) -> tuple[np.ndarray, bool]:
     """The stillest training frame with a (near) zero command, and True; the robot's default
     pose and False if none.
 
-    With ``hold_s`` > 0, the stillest of the clips' stillest frames that the policy simulator's
-    PD holds for ``hold_s`` with zero residual (``runlab/sim/feasibility.py``), and the default
-    pose when none does: real G1 takes stand with straight knees and the feet unevenly rolled,
-    balanced by the robot's own controller, and a prior whose standing reference falls in a
-    second gives the residual policy nothing to start from."""
+    With ``hold_s`` > 0 and a check ``holds`` (the stage passes the policy simulator's,
+    ``runlab.sim.feasibility.poses_hold``), the stillest of the clips' stillest frames that
+    stands ``hold_s`` with zero residual, and the default pose when none does: real G1 takes
+    stand with straight knees and the feet unevenly rolled, balanced by the robot's own
+    controller, and a prior whose standing reference falls in a second gives the residual policy
+    nothing to start from."""
     candidates: list[tuple[float, np.ndarray]] = []
     for clip in split.train.clips:
         still = np.linalg.norm(clip.command, axis=1) < 0.05
@@ -126,27 +133,15 @@ def standing_choice(split: Split, hold_s: float = 0.0) -> tuple[np.ndarray, bool
             i = int(np.argmin(score))
             candidates.append((float(score[i]), clip.motion[i]))
     candidates.sort(key=lambda c: c[0])
-    if candidates and hold_s <= 0:
+    if candidates and (hold_s <= 0 or holds is None):
         return candidates[0][1], True
-    if candidates:
-        held = _held(np.stack([m for _, m in candidates[:STANDING_CANDIDATES]]), hold_s)
+    if candidates and holds is not None:
+        held = holds(np.stack([m for _, m in candidates[:STANDING_CANDIDATES]]), hold_s)
         if held.any():
             return candidates[int(np.argmax(held))][1], True
     from runlab.robot import load_g1
 
     return np.concatenate([load_g1().default_qpos()[7:], np.zeros(29)]), False
-
-
-def _held(frames: np.ndarray, seconds: float) -> np.ndarray:
-    """(K,) whether each pose, held still, stands ``seconds`` under zero residual."""
-    from runlab.sim.config import load_sim_config
-    from runlab.sim.feasibility import constant_references, track_references
-    from runlab.sim.model import build_sim_model
-
-    cfg = load_sim_config(["randomization.enabled=false"])
-    steps = max(2, round(seconds / cfg.control_dt))
-    refs = np.concatenate([constant_references(f, 1, steps) for f in frames])
-    return ~track_references(cfg, refs, sim=build_sim_model(cfg), nthread=1).fell
 
 
 def with_standing_anchor(train: ClipArrays, standing: np.ndarray, seconds: float) -> ClipArrays:
@@ -262,7 +257,10 @@ class Trainer:
         out_dir: Path,
         meta: dict[str, Any] | None = None,
         progress: bool = True,
+        standing_check: PoseCheck | None = None,
     ):
+        """``standing_check``: whether poses stand under zero residual (the stage passes the
+        policy simulator's); without it the standing frame is the stillest, unchecked."""
         self.kind, self.cfg, self.seed, self.out_dir = kind, cfg, seed, Path(out_dir)
         self.meta, self.progress = dict(meta or {}), progress
         tc = self.train_cfg = train_config_for(kind, cfg)
@@ -274,7 +272,9 @@ class Trainer:
             nc.command_box_min,
             nc.command_box_max,
         )
-        standing, self.standing_from_data = standing_choice(split, tc.standing_hold_s)
+        standing, self.standing_from_data = standing_choice(
+            split, tc.standing_hold_s, standing_check
+        )
         self.standing = torch.tensor(standing, dtype=torch.float32)
         self.joint_names = split.train.joint_names
         train = split.train

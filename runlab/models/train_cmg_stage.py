@@ -50,6 +50,7 @@ def run(ctx: StageContext) -> dict[str, Any]:
     from runlab.models.export import export_onnx
     from runlab.models.store_adapter import config_split, load_store_split
     from runlab.models.train_cmg import Trainer
+    from runlab.sim.feasibility import poses_hold
     from runlab.threads import set_torch_threads
 
     opts = ctx.options
@@ -77,7 +78,8 @@ def run(ctx: StageContext) -> dict[str, Any]:
     generators, sampler_report = [], None
     for kind in cfg.models:
         for seed in cfg.seeds:
-            trainer = Trainer(kind, cfg, split, seed, out / kind / f"seed{seed}", meta)
+            trainer = Trainer(kind, cfg, split, seed, out / kind / f"seed{seed}", meta,
+                              standing_check=poses_hold)  # fmt: skip
             result = trainer.fit(resume=bool(opts.get("resume")))
             sampler_report = sampler_report or result.sampler_report
             last = result.history[-1] if result.history else {}

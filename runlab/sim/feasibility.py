@@ -208,6 +208,18 @@ def track_references(
     )
 
 
+def poses_hold(frames: np.ndarray, seconds: float) -> np.ndarray:
+    """(K,) whether each pose (K, 58), held still, stands ``seconds`` under zero residual with
+    randomisation off: the CMG's check of its standing frame."""
+    from runlab.sim.config import load_sim_config
+    from runlab.sim.model import build_sim_model
+
+    cfg = load_sim_config(["randomization.enabled=false"])
+    steps = max(2, round(seconds / cfg.control_dt))
+    refs = np.concatenate([constant_references(f, 1, steps) for f in np.asarray(frames)])
+    return ~track_references(cfg, refs, sim=build_sim_model(cfg), nthread=1).fell
+
+
 def constant_references(frame: np.ndarray, n: int, steps: int) -> np.ndarray:
     """(n, steps, 58): one pose held still (its velocities zeroed)."""
     f = np.asarray(frame, dtype=np.float64).copy()
