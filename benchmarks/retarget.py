@@ -6,10 +6,11 @@ it is the frame rate if every output frame cost exactly one evaluation of what a
 (forward kinematics of the configuration plus every task's error and Jacobian through mink's task
 API), timed on the same model and tasks right after each clip, on that clip's own output frames,
 so a machine whose speed drifts between minutes moves the limit and the throughput together.
-Reports frames/s per core, solves per frame and the ratio to the limit per group, and the time of
+Each clip runs --reps times in turn with its limit and the fastest of each counts. Reports
+frames/s per core, solves per frame and the ratio to the limit per group, and the time of
 one solver iteration as the retargeter runs it and through ``mink.solve_ik`` on the same states.
 
-    python benchmarks/retarget.py [--data DIR] [--clips N] [--hard-clips N] [--json out.json]
+    python benchmarks/retarget.py [--data DIR] [--clips N] [--hard-clips N] [--reps 3] [--json F]
 """
 
 from __future__ import annotations
@@ -80,23 +81,33 @@ def evaluation_cost(ik: ClipIK, qpos: np.ndarray, repeats: int = 300) -> float:
     return (time.perf_counter() - start) / repeats
 
 
-def retarget_group(jobs, source: Path, config, g1, ik: ClipIK, models, synthetic) -> dict:
-    """Retarget ``jobs`` one after another; per-group throughput, solves and quality."""
+def retarget_group(
+    jobs, source: Path, config, g1, ik: ClipIK, models, synthetic, reps: int = 1
+) -> dict:
+    """Retarget ``jobs`` one after another, each ``reps`` times in turn with its limit; the
+    fastest retargeting and the fastest limit of each clip count (a noisy neighbour on a shared
+    machine slows a run; it never speeds one up). Per-group throughput, solves and quality."""
     rows: list[dict[str, Any]] = []
     frames, wall, limit_seconds = 0, 0.0, 0.0
     qpos = None
     for path, kind in jobs:
         job = ClipJob(path, clip_id_for(path, source), "", kind, config.raw, models, synthetic)
         human = _human_skeleton(job, 50.0)
-        tic = time.perf_counter()
-        result = retarget_human(human, config, g1, ik)
-        wall += time.perf_counter() - tic
-        n = result.motion.n_frames
+        best_fps, best_limit, best_wall = 0.0, np.inf, np.inf
+        for _ in range(reps):  # the clip and its limit in turn; the fastest of each counts
+            tic = time.perf_counter()
+            result = retarget_human(human, config, g1, ik)
+            best_wall = min(best_wall, time.perf_counter() - tic)
+            best_fps = max(best_fps, result.metrics["throughput_fps"])
+            n = result.motion.n_frames
+            # The limit for this clip, timed now on its own frames (at most 300, evenly).
+            sample = result.motion.qpos[np.linspace(0, n - 1, min(n, 300)).astype(int)]
+            best_limit = min(best_limit, evaluation_cost(ik, sample, repeats=len(sample)))
         frames += n
-        # The limit for this clip, timed now on its own frames (at most 300 of them, evenly).
-        sample = result.motion.qpos[np.linspace(0, n - 1, min(n, 300)).astype(int)]
-        limit_seconds += evaluation_cost(ik, sample, repeats=len(sample)) * n
-        rows.append({"status": "ok", "metrics": result.metrics, "clip": job.clip_id})
+        wall += best_wall
+        limit_seconds += best_limit * n
+        rows.append({"status": "ok", "metrics": {**result.metrics, "throughput_fps": best_fps},
+                     "clip": job.clip_id})  # fmt: skip
         qpos = result.motion.qpos
     agg = aggregate(rows)
     solves = [r["metrics"]["ik_iterations_mean"] for r in rows]
@@ -120,6 +131,12 @@ def main() -> int:
     parser.add_argument("--data", help="data root holding fixtures/ (default ./data)")
     parser.add_argument("--clips", type=int, default=0, help="only the first N locomotion clips")
     parser.add_argument("--hard-clips", type=int, default=0, help="only the first N hard clips")
+    parser.add_argument(
+        "--reps",
+        type=int,
+        default=3,
+        help="times each clip and its limit are timed in turn (fastest counts)",
+    )
     parser.add_argument("--json", help="write the report here")
     args = parser.parse_args()
     root = data_root(args.data).resolve()
@@ -144,9 +161,13 @@ def main() -> int:
         hard_jobs = discover(hard_src).jobs
         if args.hard_clips:
             hard_jobs = hard_jobs[: args.hard_clips]
-        groups["locomotion"] = retarget_group(loco_jobs, source, config, g1, ik, models, synthetic)
+        groups["locomotion"] = retarget_group(
+            loco_jobs, source, config, g1, ik, models, synthetic, args.reps
+        )
         if hard_jobs:
-            groups["hard"] = retarget_group(hard_jobs, hard_src, config, g1, ik, models, synthetic)
+            groups["hard"] = retarget_group(
+                hard_jobs, hard_src, config, g1, ik, models, synthetic, args.reps
+            )
     qpos = groups["locomotion"].pop("last_qpos")
     groups.get("hard", {}).pop("last_qpos", None)
     per_iter = solver_iteration_cost(ik, qpos)

@@ -109,7 +109,7 @@ def test_torch_threads_benchmark_runs(tmp_path):
 
 
 def test_retarget_benchmark_runs_against_its_in_run_limit(tmp_path, small_data):
-    args = ["--data", str(small_data), "--clips", "1", "--hard-clips", "1"]
+    args = ["--data", str(small_data), "--clips", "1", "--hard-clips", "1", "--reps", "2"]
     result = _run_script("retarget", args, tmp_path)
     for group in ("locomotion", "hard"):
         g = result["groups"][group]
