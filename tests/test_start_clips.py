@@ -80,3 +80,18 @@ def test_the_standing_frame_is_one_the_pd_can_hold():
     np.testing.assert_allclose(standing_frame(both, 5.0, poses_hold)[:NUM_JOINTS], default)
     fallback = standing_frame(split(still_clip("straight", straight, 0.0)), 5.0, poses_hold)
     np.testing.assert_allclose(fallback, np.concatenate([default, np.zeros(NUM_JOINTS)]))
+
+
+def test_start_and_standing_settings_are_checked_before_training():
+    import pytest
+
+    from runlab.config import ConfigError
+    from runlab.models.config import load_cmg_config
+
+    for override, message in [
+        ("train.start_clips=sometimes", "start_clips must be one of"),
+        ("train.start_blend_s=0", "start_blend_s > 0"),
+        ("train.standing_hold_s=-1", "standing_hold_s must be >= 0"),
+    ]:
+        with pytest.raises(ConfigError, match=message):
+            load_cmg_config("cmg.toml", [override])
