@@ -12,7 +12,10 @@ Three numbers, each next to raw MuJoCo stepping of exactly the same states in th
   compares like with like on the machine's speed of that moment (on a shared machine the speed
   drifts by tens of percent over minutes). Goal: samples/s >= 0.7 x raw control steps/s.
 * ``breakdown``: where a PPO iteration's time goes (physics, the rest of the environment step,
-  policy inference and rollout storage, the update).
+  policy inference and rollout storage, the update), in wall time and in CPU time (all of the
+  process's threads). The CPU time gives ``ratio_ceiling``: the ratio if every CPU-second of the
+  iteration were packed onto the ``--threads`` cores with none idle, the most any overlap of
+  collection and update could reach without making the work itself cheaper.
 
 The raw limit is the faster of ``raw`` and ``raw_loop``; ratios are medians over iterations (the
 first, which includes start-up, is skipped). Without ``--checkpoint`` the CMG is a random-weight
@@ -154,21 +157,24 @@ class PPOProbe:
         self.replay: RawReplay | None = None
         self.work: Recording = []
         self._mark = time.perf_counter()
+        self._cpu_mark = time.process_time()
         self._phase = {"physics": 0.0, "env": 0.0, "update": 0.0}
+        self._cpu = dict.fromkeys(self._phase, 0.0)  # process CPU seconds, every thread
         self._installed = False
 
     def _install(self, runner) -> None:
         env, alg = runner.env, runner.alg
-        phase = self._phase
+        phase, cpu = self._phase, self._cpu
         physics_step, env_step, update = env.physics.step, env.step, alg.update
 
         def timed(name, fn):
             def wrapper(*args, **kwargs):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 try:
                     return fn(*args, **kwargs)
                 finally:
                     phase[name] += time.perf_counter() - start
+                    cpu[name] += time.process_time() - start_cpu
 
             return wrapper
 
@@ -181,11 +187,12 @@ class PPOProbe:
 
     def __call__(self, runner, it: int, loss: dict, stats: dict) -> None:
         wall = time.perf_counter() - self._mark
+        cpu_total = time.process_time() - self._cpu_mark
         if not self._installed:  # the first iteration: start-up, not timed
             self._install(runner)
         else:
             samples = runner.env.num_envs * runner.cfg["num_steps_per_env"]
-            p = self._phase
+            p, c = self._phase, self._cpu
             row = {
                 "samples_per_s": samples / wall,
                 "physics_s": p["physics"],
@@ -193,12 +200,23 @@ class PPOProbe:
                 "update_s": p["update"],
                 "policy_and_storage_s": wall - p["env"] - p["update"],
                 "wall_s": wall,
+                "physics_cpu_s": c["physics"],
+                "env_other_cpu_s": c["env"] - c["physics"],
+                "update_cpu_s": c["update"],
+                "policy_and_storage_cpu_s": cpu_total - c["env"] - c["update"],
+                "cpu_s": cpu_total,
+                # every CPU-second packed onto the cores: the most overlap could give
+                "ceiling_samples_per_s": samples * self.threads / cpu_total,
             }
-            self.rows.append({**row, **self._raw(self.work, row["samples_per_s"])})
+            raw = self._raw(self.work, row["samples_per_s"])
+            limit = max(raw["raw_control_steps_per_s"], raw["raw_loop_control_steps_per_s"])
+            raw["ratio_ceiling"] = row["ceiling_samples_per_s"] / limit
+            self.rows.append({**row, **raw})
         self.work.clear()
         for k in self._phase:
-            self._phase[k] = 0.0
+            self._phase[k] = self._cpu[k] = 0.0
         self._mark = time.perf_counter()
+        self._cpu_mark = time.process_time()
 
     def _raw(self, work: Recording, samples_per_s: float) -> dict[str, float]:
         assert self.replay is not None
@@ -230,6 +248,12 @@ class PPOProbe:
                 k: med(f"{k}_s") / wall
                 for k in ("physics", "env_other", "policy_and_storage", "update")
             },
+            "cpu_share": {
+                k: med(f"{k}_cpu_s") / med("cpu_s")
+                for k in ("physics", "env_other", "policy_and_storage", "update")
+            },
+            "cores_busy": med("cpu_s") / wall,  # mean busy cores over an iteration
+            "ratio_ceiling": med("ratio_ceiling"),
             "per_iteration": self.rows,
         }
 

@@ -48,6 +48,9 @@ def test_env_benchmark_reports_ppo_against_raw_physics(tmp_path, tiny_generator,
     shares = ppo["breakdown_share"]
     assert set(shares) == {"physics", "env_other", "policy_and_storage", "update"}
     assert all(v >= 0 for v in shares.values()) and sum(shares.values()) == pytest.approx(1, 0.01)
+    cpu = ppo["cpu_share"]
+    assert set(cpu) == set(shares) and sum(cpu.values()) == pytest.approx(1, 0.01)
+    assert ppo["cores_busy"] > 0 and ppo["ratio_ceiling"] > 0
     assert (tmp_path / "out.json").is_file()
 
 
