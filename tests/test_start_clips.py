@@ -43,29 +43,6 @@ def test_a_start_holds_the_standing_frame_then_fades_into_the_nearest_frame():
     assert np.abs(fd - start.joint_vel[1:-1]).max() < 0.05 * np.abs(start.joint_vel).max()
 
 
-def test_speed_bands_give_one_start_per_band_the_clip_passes_through():
-    """A clip accelerating from 0.3 to 1.8 m/s: one start at the nearest moving frame by
-    default; with 0.5 m/s bands one per band it passes through before its last 3 s (fade and
-    follow), which end at 1.43 m/s: 0.25-0.75, 0.75-1.25 and 1.25-1.75."""
-    from runlab.models.gait_speed import gait_speed
-
-    standing = np.concatenate([np.full(NUM_JOINTS, 0.3), np.zeros(NUM_JOINTS)])
-    gait = _gait(12.0, phase=1.0)
-    ramp = np.linspace(0.3, 1.8, len(gait.joint_pos))
-    gait = Clip("ramp", gait.joint_pos, gait.joint_vel, np.stack([ramp, 0 * ramp, 0 * ramp], -1))
-    data = ClipArrays((gait,), FPS, (), {})
-    _, one = with_start_clips(data, standing, hold_s=0.0, blend_s=1.0, follow_s=2.0)
-    out, banded = with_start_clips(
-        data, standing, hold_s=0.0, blend_s=1.0, follow_s=2.0, speed_band=0.5
-    )
-    assert one == 1
-    starts = out.clips[1:]
-    speeds = [float(gait_speed(c.command[:1])[0]) for c in starts]
-    assert banded == 3 and len(starts) == 3
-    assert [int((v - 0.25) // 0.5) for v in speeds] == [0, 1, 2]
-    assert len({c.clip_id for c in starts}) == 3
-
-
 def test_clips_that_open_still_and_clips_too_short_get_no_start():
     standing = np.concatenate([np.full(NUM_JOINTS, 0.3), np.zeros(NUM_JOINTS)])
     recorded_start = _gait(6.0, still_s=1.0)
@@ -114,7 +91,6 @@ def test_start_and_standing_settings_are_checked_before_training():
     for override, message in [
         ("train.start_clips=sometimes", "start_clips must be one of"),
         ("train.start_blend_s=0", "start_blend_s > 0"),
-        ("train.start_speed_band=-0.5", "start_speed_band must be >= 0"),
         ("train.standing_hold_s=-1", "standing_hold_s must be >= 0"),
     ]:
         with pytest.raises(ConfigError, match=message):

@@ -152,7 +152,6 @@ class TrainConfig:
     start_hold_s: float = 0.0
     start_blend_s: float = 1.0
     start_follow_s: float = 2.0
-    start_speed_band: float = 0.0  # > 0: one start per gait-speed band of this width (m/s)
     val_windows: int = 512
     threads: int = 1  # torch intra-op threads (0: the free cores; runlab/threads.py)
     schedule: ScheduleConfig = field(default_factory=ScheduleConfig)
@@ -335,11 +334,10 @@ def config_from_raw(raw: dict[str, Any], where: str = "<config>") -> CMGConfig:
         raise ConfigError(
             f"{where} [train] start_clips must be one of {START_CLIPS}, not {t.start_clips!r}"
         )
-    starts = (t.start_hold_s, t.start_blend_s, t.start_follow_s, t.start_speed_band)
-    if min(starts) < 0 or t.start_blend_s <= 0:
+    if t.start_hold_s < 0 or t.start_blend_s <= 0 or t.start_follow_s < 0:
         raise ConfigError(
-            f"{where} [train] start_hold_s, start_follow_s and start_speed_band must be >= 0 and "
-            f"start_blend_s > 0, got {', '.join(f'{v:g}' for v in starts)}"
+            f"{where} [train] start_hold_s and start_follow_s must be >= 0 and start_blend_s > 0, "
+            f"got {t.start_hold_s}, {t.start_blend_s}, {t.start_follow_s}"
         )
     if not 0.0 <= cfg.train.ema_decay < 1.0:
         raise ConfigError(f"{where} [train] ema_decay must be in [0, 1), got {cfg.train.ema_decay}")

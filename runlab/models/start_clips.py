@@ -35,45 +35,22 @@ def _min_jerk(tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tau**3 * (10 - 15 * tau + 6 * tau**2), 30 * tau**2 * (1 - tau) ** 2
 
 
-def join_frames(clip: Clip, standing: np.ndarray, last: int, speed_band: float = 0.0) -> list[int]:
-    """Frames of ``clip[:last]`` to start into: the moving frame nearest the standing frame in
-    joint space, or with ``speed_band`` > 0 that frame within each gait-speed band of that width
-    (from 0.25 m/s) the clip passes through, so slow commands get starts of their own."""
-    q0 = np.asarray(standing[:NUM_JOINTS], dtype=np.float64)
-    distance = np.sum((clip.joint_pos[:last] - q0) ** 2, axis=1)
-    speed = gait_speed(clip.command[:last])
-    moving = speed >= MIN_START_SPEED
-    if speed_band <= 0:
-        return [int(np.argmin(np.where(moving, distance, np.inf)))] if moving.any() else []
-    band = np.floor((speed - MIN_START_SPEED) / speed_band)
-    return [
-        int(np.argmin(np.where(moving & (band == b), distance, np.inf)))
-        for b in np.unique(band[moving])
-    ]
-
-
 def start_clip(
-    clip: Clip,
-    standing: np.ndarray,
-    fps: float,
-    hold_s: float,
-    blend_s: float,
-    follow_s: float,
-    join: int | None = None,
+    clip: Clip, standing: np.ndarray, fps: float, hold_s: float, blend_s: float, follow_s: float
 ) -> Clip | None:
-    """One start into ``clip`` at frame ``join`` (default: :func:`join_frames`' one frame); None
-    when the clip is shorter than the fade and the follow, or never commands a moving gait."""
+    """One start into ``clip`` (None when the clip is shorter than the fade and the follow, or
+    never commands a moving gait)."""
     q0 = np.asarray(standing[:NUM_JOINTS], dtype=np.float64)
     n_hold, n_blend = round(hold_s * fps), max(2, round(blend_s * fps))
     n_follow = round(follow_s * fps)
     last = len(clip.joint_pos) - n_blend - n_follow
     if last < 1:
         return None
-    if join is None:
-        joins = join_frames(clip, standing, last)
-        if not joins:
-            return None
-        join = joins[0]
+    distance = np.sum((clip.joint_pos[:last] - q0) ** 2, axis=1)
+    moving = gait_speed(clip.command[:last]) >= MIN_START_SPEED
+    if not moving.any():
+        return None
+    join = int(np.argmin(np.where(moving, distance, np.inf)))
     span = slice(join, join + n_blend)
     s, ds = _min_jerk(np.arange(n_blend) / (n_blend - 1))
     s, ds = s[:, None], ds[:, None] / blend_s
@@ -90,29 +67,23 @@ def start_clip(
     contact = None
     if clip.contact is not None:
         contact = np.concatenate([np.ones((n_hold, 2)), clip.contact[span], clip.contact[after]])
-    return Clip(f"start-into-{clip.clip_id}@{join}", q, qd, command, contact)
+    return Clip(f"start-into-{clip.clip_id}", q, qd, command, contact)
 
 
 def with_start_clips(
-    train: ClipArrays,
-    standing: np.ndarray,
-    hold_s: float,
-    blend_s: float,
-    follow_s: float,
-    speed_band: float = 0.0,
+    train: ClipArrays, standing: np.ndarray, hold_s: float, blend_s: float, follow_s: float
 ) -> tuple[ClipArrays, int]:
-    """The training clips plus start clips into each clip that does not open still (one, or one
-    per gait-speed band with ``speed_band`` > 0); the count of start clips added."""
-    starts = []
-    n_tail = max(2, round(blend_s * train.fps)) + round(follow_s * train.fps)
-    for clip in train.clips:
-        last = len(clip.joint_pos) - n_tail
-        if opens_still(clip, train.fps) or last < 1:
-            continue
-        for join in join_frames(clip, standing, last, speed_band):
-            c = start_clip(clip, standing, train.fps, hold_s, blend_s, follow_s, join)
-            if c is not None:
-                starts.append(c)
+    """The training clips plus one start clip into each clip that does not open still; the
+    count of start clips added."""
+    starts = [
+        c
+        for c in (
+            start_clip(clip, standing, train.fps, hold_s, blend_s, follow_s)
+            for clip in train.clips
+            if not opens_still(clip, train.fps)
+        )
+        if c is not None
+    ]
     return ClipArrays((*train.clips, *starts), train.fps, train.joint_names, train.source), len(
         starts
     )

@@ -289,9 +289,8 @@ class Trainer:
         self.start_clips = 0
         if tc.start_clips == "all" or (tc.start_clips == "auto" and not self.standing_from_data):
             train, self.start_clips = with_start_clips(
-                train, anchor, tc.start_hold_s, tc.start_blend_s, tc.start_follow_s,
-                tc.start_speed_band,
-            )  # fmt: skip
+                train, anchor, tc.start_hold_s, tc.start_blend_s, tc.start_follow_s
+            )
         self.train_w = make_windows(train, tc.rollout + 1)
         self.val_clips = split.val
         self.val_w = make_windows(split.val, tc.rollout + 1)
