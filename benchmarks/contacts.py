@@ -1,6 +1,7 @@
-"""Cost of one ``mj_step`` under each sole contact model, on the same recorded states.
+"""Cost of one ``mj_step`` under each sole contact and motor-friction model, on the same states.
 
-The states come from the training environment under today's contact model (``capsules``): the
+The states come from the training environment under the first model (capsule soles, motor
+friction as dof frictionloss rows: the simulator before point soles and friction dampers): the
 CMG's reference plus Gaussian exploration at ``--std`` (per action unit), robots standing,
 stepping, falling and being reset as in training. Every contact model then steps exactly those
 states with exactly those targets, in interleaved passes (the machine's speed drifts between
@@ -36,37 +37,52 @@ from runlab.sim.env import G1Env  # noqa: E402
 from runlab.sim.model import build_sim_model  # noqa: E402
 from runlab.sim.variants import Variant  # noqa: E402
 
+ROWS = "sim.actuation.motor_friction_model=frictionloss"
 MODELS = {
-    "capsules": ["sim.contacts.feet=capsules"],
-    "points": ["sim.contacts.feet=points"],
-    "points, feet-only floor": ["sim.contacts.feet=points", "sim.contacts.floor=feet"],
+    "capsules, frictionloss": ["sim.contacts.feet=capsules", ROWS],
+    "points, frictionloss": ["sim.contacts.feet=points", ROWS],
+    "points, friction dampers": ["sim.contacts.feet=points"],
+    "points, dampers, feet-only floor": ["sim.contacts.feet=points", "sim.contacts.floor=feet"],
 }
+# What every model shares: positions, velocities and the solver's warm start (the models' ctrl
+# widths differ: the dampers are actuators of their own).
+_SHARED = mujoco.mjtState.mjSTATE_PHYSICS | mujoco.mjtState.mjSTATE_WARMSTART
 
 
 def record(cfg, gen, envs: int, steps: int, std: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(state before, per-substep controls) of every control step of a noisy training rollout."""
+    """(shared state before, per-substep PD targets) of every control step of a noisy training
+    rollout."""
     env = G1Env(cfg, gen, Variant("run"), envs, seed=0, nthread=1)
     noise = torch.Generator().manual_seed(0)
-    work: list[tuple[np.ndarray, np.ndarray]] = []
+    raw: list[tuple[np.ndarray, np.ndarray]] = []
     for t in range(20 + steps):
         if t == 20:  # past the spawn: some robots have fallen and been reset, as in training
-            env.physics.recorder = work
+            env.physics.recorder = raw
         env.step(std * torch.randn((envs, 29), generator=noise))
+    model, joints = env.physics.sim.model, env.physics.sim.num_joints
     env.close()
+    d = mujoco.MjData(model)
+    work = []
+    for state, control in raw:
+        shared = np.empty((len(state), mujoco.mj_stateSize(model, _SHARED)))
+        for i, row in enumerate(state):
+            mujoco.mj_setState(model, d, row, mujoco.mjtState.mjSTATE_INTEGRATION)
+            mujoco.mj_getState(model, d, shared[i], _SHARED)
+        work.append((shared, control[:, :, :joints]))
     return work
 
 
 def step_cost(model: mujoco.MjModel, work) -> tuple[float, float, float]:
     """(seconds per mj_step, mean contacts, mean constraint rows) over the recorded states."""
     d = mujoco.MjData(model)
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
     elapsed, steps, contacts, rows = 0.0, 0, 0, 0
     for state, control in work:
         for i in range(len(state)):
-            mujoco.mj_setState(model, d, state[i], spec)
+            mujoco.mj_setState(model, d, state[i], _SHARED)
+            d.ctrl[:] = 0.0
             start = time.perf_counter()
             for k in range(control.shape[1]):
-                d.ctrl[:] = control[i, k]
+                d.ctrl[: control.shape[2]] = control[i, k]
                 mujoco.mj_step(model, d)
             elapsed += time.perf_counter() - start
             steps += control.shape[1]
@@ -87,7 +103,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    base = load_sim_config([*args.set, *MODELS["capsules"]])
+    first = next(iter(MODELS))
+    base = load_sim_config([*args.set, *MODELS[first]])
     if args.checkpoint:
         gen = load_generator(args.checkpoint)
     else:
@@ -105,14 +122,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             seconds, contacts, rows = step_cost(models[name], work)
             times[name].append(seconds)
             counts[name] = (contacts, rows)
-    first = next(iter(models))
     best = {name: min(t) for name, t in times.items()}
     result = {
         "envs": args.envs,
         "control_steps": args.steps,
         "exploration_std": args.std,
         "reps": args.reps,
-        "states_from": "capsules",
+        "states_from": first,
         "models": {
             name: {
                 "us_per_mj_step": best[name] * 1e6,

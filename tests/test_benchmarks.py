@@ -63,12 +63,18 @@ def test_contact_benchmark_compares_the_models_on_the_same_states(tmp_path, tiny
     tiny_generator.save(path)
     result = module.main(["--checkpoint", str(path), "--envs", "2", "--steps", "3", "--reps", "2"])
     models = result["models"]
-    assert set(models) == {"capsules", "points", "points, feet-only floor"}
-    assert models["capsules"]["ratio"] == 1.0
+    before, rows = "capsules, frictionloss", "points, frictionloss"
+    dampers = "points, friction dampers"
+    assert set(models) == {before, rows, dampers, "points, dampers, feet-only floor"}
+    assert models[before]["ratio"] == 1.0
     for m in models.values():
         assert m["us_per_mj_step"] > 0 and len(m["passes_us"]) == 2
     # standing on flat soles: two contacts per capsule against one per point
-    assert models["points"]["contacts"] < models["capsules"]["contacts"]
+    assert models[rows]["contacts"] < models[before]["contacts"]
+    # the same states and contacts, one friction-loss row per dof fewer
+    assert models[dampers]["contacts"] == pytest.approx(models[rows]["contacts"], abs=0.5)
+    extra = models[rows]["constraint_rows"] - models[dampers]["constraint_rows"]
+    assert extra == pytest.approx(29, abs=2)
 
 
 def _run_script(name: str, args: list[str], tmp_path: Path) -> dict:

@@ -40,7 +40,11 @@ class LoopPhysics:
             m.actuator_gainprm[:, 0] = kp
             m.actuator_biasprm[:, 1] = -kp
             m.actuator_biasprm[:, 2] = base.actuator_biasprm[:, 2] * float(params.kd_scale[k])
-            m.dof_frictionloss[:] = base.dof_frictionloss * float(params.motor_friction_scale[k])
+            motor = float(params.motor_friction_scale[k])
+            m.dof_frictionloss[:] = base.dof_frictionloss * motor
+            dampers = sim.friction_actuators  # same slip speed, friction scaled
+            m.actuator_biasprm[dampers, 2] = base.actuator_biasprm[dampers, 2] * motor
+            m.actuator_forcerange[dampers] = base.actuator_forcerange[dampers] * motor
             m.geom_friction[geoms, 0] = float(params.friction[k])
         self.datas = [mujoco.MjData(m) for m in self.models]
         self.delay = params.delay_substeps.numpy()
@@ -51,13 +55,13 @@ class LoopPhysics:
             m, d = self.models[i], self.datas[i]
             mujoco.mj_resetData(m, d)
             d.qpos[:], d.qvel[:] = qpos[k], qvel[k]
-            d.ctrl[:] = qpos[k][self.adr]
+            d.ctrl[:29] = qpos[k][self.adr]
             mujoco.mj_forward(m, d)
 
     def step(self, targets, previous):
         for i, (m, d) in enumerate(zip(self.models, self.datas, strict=True)):
             for k in range(4):
-                d.ctrl[:] = previous[i] if k < self.delay[i] else targets[i]
+                d.ctrl[:29] = previous[i] if k < self.delay[i] else targets[i]
                 mujoco.mj_step(m, d)
 
 
@@ -94,7 +98,7 @@ def test_batch_backend_is_bit_identical_to_a_loop_of_mj_step(sim_model, threads)
     np.testing.assert_array_equal(got.qpos.numpy(), want.astype(np.float32))
     np.testing.assert_array_equal(
         got.joint_torque.numpy(),
-        np.stack([d.actuator_force for d in loop.datas]).astype(np.float32),
+        np.stack([d.actuator_force[:29] for d in loop.datas]).astype(np.float32),
     )
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     for i, (m, d) in enumerate(zip(loop.models, loop.datas, strict=True)):
@@ -215,3 +219,49 @@ def test_feet_only_floor_contacts_leave_the_soles_colliding():
     m = sim.model
     colliding = {g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]}
     assert colliding == {*sim.foot_geoms.tolist(), sim.floor_geom}
+
+
+def test_motor_friction_dampers_replace_the_friction_rows_and_follow_the_randomised_scale():
+    cfg = load_sim_config()
+    damper = build_sim_model(cfg)
+    rows = build_sim_model(load_sim_config(["sim.actuation.motor_friction_model=frictionloss"]))
+    assert len(damper.friction_actuators) == 29 and len(rows.friction_actuators) == 0
+    assert not damper.model.dof_frictionloss.any() and (rows.model.dof_frictionloss[6:] > 0).all()
+    q = _standing_qpos(damper.model)
+    nefc = []
+    for sim in (damper, rows):
+        d = mujoco.MjData(sim.model)
+        d.qpos[:] = q
+        mujoco.mj_forward(sim.model, d)
+        q[2] += -lowest_foot_point(sim.model, d, sim.foot_geoms) - 0.001  # soles 1 mm deep
+        d.qpos[:] = q
+        mujoco.mj_forward(sim.model, d)
+        nefc.append(d.nefc)
+    assert nefc[1] - nefc[0] == 29  # the same contacts, no friction-loss row per dof
+
+    friction = float(cfg.sim["actuation"]["motor_friction"])
+    slip = float(cfg.sim["actuation"]["motor_friction_slip"])
+    p = sample_params(cfg.randomization, 2, 33.3, 0.005, torch.Generator().manual_seed(4), 1.0)
+    scale = torch.tensor([0.7, 1.3])
+    p = p.__class__(**{**p.__dict__, "motor_friction_scale": scale})
+    phys = CpuPhysics(damper, 2, 4, nthread=1)
+    phys.set_params(np.arange(2), p)
+    qd = np.random.default_rng(0).uniform(-4 * slip, 4 * slip, (2, damper.model.nv))
+    phys.set_state(np.arange(2), np.repeat(q[None], 2, 0), qd)
+    for i, s in enumerate(scale.tolist()):
+        d = phys.data(i)
+        want = np.clip(-friction * s * qd[i, damper.dof_adr] / slip, -friction * s, friction * s)
+        np.testing.assert_allclose(d.actuator_force[damper.friction_actuators], want, atol=1e-12)
+        assert np.isclose(np.abs(want), friction * s).any()  # some joints past the slip
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("sim.actuation.motor_friction_model=coulomb", "motor_friction_model 'coulomb' is not"),
+        ("sim.actuation.motor_friction_slip=0", "motor_friction_slip must be > 0"),
+    ],
+)
+def test_motor_friction_settings_are_checked_with_one_line(override, message):
+    with pytest.raises(ConfigError, match=message):
+        build_sim_model(load_sim_config([override]))

@@ -135,7 +135,7 @@ def test_latency_delays_the_new_target_by_the_sampled_physics_steps(
     d = mujoco.MjData(m)
     d.qpos[:] = q0
     for k in range(4):
-        d.ctrl[:] = old[0] if k < delay else new[0]
+        d.ctrl[:29] = old[0] if k < delay else new[0]
         mujoco.mj_step(m, d)
     np.testing.assert_allclose(got, d.qpos, atol=1e-6)
     undelayed = _standing_physics(sim_model, q0, 1)

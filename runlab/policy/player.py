@@ -105,7 +105,8 @@ def play(
     d.qpos[2] -= lowest_foot_point(m, d, sim.foot_geoms) - float(
         cfg.sim["episode"]["spawn_height_margin"]
     )
-    d.ctrl[:] = standing[:29]
+    joints = slice(0, sim.num_joints)  # the PD actuators; motor-friction dampers take no ctrl
+    d.ctrl[joints] = standing[:29]
     mujoco.mj_forward(m, d)
     policy = OnnxPolicy(policy_path)
     cmg = OnnxCMG(cmg_path, standing) if cmg_path else None
@@ -145,7 +146,7 @@ def play(
             cmd = torch.as_tensor(commands[t][None], dtype=torch.float32)
             base = base + state_feedback(balance, qpos, qvel, contact, cmd)[0].double().numpy()
         target = np.clip(base + scale * a, lower, upper)
-        d.ctrl[:] = target
+        d.ctrl[joints] = target
         mujoco.mj_step(m, d, nstep=cfg.decimation)
         if handle is not None:
             handle.sync()

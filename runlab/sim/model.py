@@ -43,6 +43,12 @@ class SimModel:
     foot_geoms: np.ndarray  # collision geoms of the feet (their friction is randomised)
     nominal_mass: float
     base_body: int  # the body of the free joint (the pelvis): where the training assist pushes
+    friction_actuators: np.ndarray  # actuator ids of the motor-friction dampers (frictionloss: [])
+
+    @property
+    def num_joints(self) -> int:
+        """The PD-actuated joints (actuators 0..28); the policy's targets have this width."""
+        return len(self.qpos_adr)
 
 
 def _choice(table: dict, key: str, value: str):
@@ -84,11 +90,11 @@ def build_spec(cfg: SimConfig) -> tuple[mujoco.MjSpec, JointActuation]:
     for i, name in enumerate(g1.joint_names):
         joint = joints[name]
         joint.armature = float(act.armature[i])
-        joint.frictionloss = float(sim["actuation"]["motor_friction"])
         actuator = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_position(kp=float(act.kp[i]), kv=float(act.kd[i]))
         actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         actuator.forcerange = [-float(act.effort[i]), float(act.effort[i])]
+    _add_motor_friction(spec, [joints[n] for n in g1.joint_names], sim["actuation"])
     for side, body in zip(("left", "right"), sim["feet"]["bodies"], strict=True):
         sensor = spec.add_sensor(
             name=f"{side}_foot_contact",
@@ -109,6 +115,42 @@ def build_spec(cfg: SimConfig) -> tuple[mujoco.MjSpec, JointActuation]:
             objname=site,
         )
     return spec, act
+
+
+MOTOR_FRICTION_MODELS = ("damper", "frictionloss")
+FRICTION_SUFFIX = "_friction"  # name of a joint's motor-friction damper: the joint's + this
+
+
+def _add_motor_friction(spec: mujoco.MjSpec, joints: list, actuation: dict) -> None:
+    """Motor friction on every joint, after the 29 PD actuators (their ids stay 0..28).
+
+    A damper is an actuator with no gain and a velocity bias, force-limited to the friction: the
+    joint feels -F·qvel/v_slip up to ±F, computed with the other actuators and integrated
+    implicitly, where dof frictionloss would add a constraint row per dof to every solve."""
+    friction = float(actuation["motor_friction"])
+    kind = actuation.get("motor_friction_model", "frictionloss")
+    if kind not in MOTOR_FRICTION_MODELS:
+        raise ConfigError(
+            f"sim actuation motor_friction_model {kind!r} is not one of "
+            f"{list(MOTOR_FRICTION_MODELS)}"
+        )
+    if kind == "frictionloss":
+        for joint in joints:
+            joint.frictionloss = friction
+        return
+    slip = float(actuation["motor_friction_slip"])
+    if slip <= 0:
+        raise ConfigError(f"sim actuation motor_friction_slip must be > 0 rad/s, got {slip}")
+    for joint in joints:
+        damper = spec.add_actuator(
+            name=joint.name + FRICTION_SUFFIX, target=joint.name, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
+        damper.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        damper.gainprm[0] = 0.0
+        damper.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        damper.biasprm[:3] = [0.0, 0.0, -friction / slip]
+        damper.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        damper.forcerange = [-friction, friction]
 
 
 FOOT_MODELS = ("capsules", "points")
@@ -215,6 +257,14 @@ def build_sim_model(cfg: SimConfig) -> SimModel:
         foot_geoms=foot_geoms,
         nominal_mass=float(model.body_mass.sum()),
         base_body=int(model.jnt_bodyid[0]),
+        friction_actuators=np.array(
+            [
+                a
+                for a in range(model.nu)
+                if (model.actuator(a).name or "").endswith(FRICTION_SUFFIX)
+            ],
+            dtype=np.int64,
+        ),
     )
 
 

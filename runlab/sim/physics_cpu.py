@@ -4,7 +4,8 @@ The batch keeps each environment's integration state (qpos, qvel, warm start, co
 forces) as a row of one array and steps all rows on a C++ thread pool, so no Python runs per
 environment on the hot path: a control step is one call, and reading the state back is a few
 array copies. Randomised parameters are the batch's per-simulation model fields, so each
-environment still runs its own masses, gains and frictions. Results are bit-identical to a
+environment still runs its own masses, gains and frictions (motor friction as dampers: the
+force limit and slope of actuators 29..57, whose ctrl stays zero). Results are bit-identical to a
 loop of ``mj_step`` over one ``MjData`` per environment (tests/test_physics_cpu.py checks it);
 the sim2sim player runs this same class with one environment.
 """
@@ -47,14 +48,18 @@ class CpuPhysics:
             "gain": base.actuator_gainprm[:, 0].copy(),
             "bias2": base.actuator_biasprm[:, 2].copy(),
             "frictionloss": base.dof_frictionloss.copy(),
+            "damper_range": base.actuator_forcerange[sim.friction_actuators].copy(),
+            "damper_bias2": base.actuator_biasprm[sim.friction_actuators, 2].copy(),
         }
+        self._dampers = sim.friction_actuators
         self._friction_geoms = np.append(sim.foot_geoms, sim.floor_geom)
         self.delay = np.zeros(num_envs, dtype=np.int64)
         b = self.batch
         self._qpos, self._qvel, self._ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
         self._xfrc = b.bind("xfrc_applied")
         self._force, self._sens = b.bind("actuator_force"), b.bind("sensordata")
-        self._control = np.zeros((num_envs, decimation, base.nu))
+        self._control = np.zeros((num_envs, decimation, base.nu))  # the dampers' ctrl stays 0
+        self._joints = sim.num_joints
         self._substep = np.arange(decimation)[None, :, None]
         # When a list: every step appends (state before it, its per-substep controls), so a
         # benchmark can replay exactly the physics a run did (benchmarks/env.py).
@@ -76,7 +81,12 @@ class CpuPhysics:
         f["actuator_gainprm"][ids, :, 0] = kp
         f["actuator_biasprm"][ids, :, 1] = -kp
         f["actuator_biasprm"][ids, :, 2] = nom["bias2"] * col(params.kd_scale)
-        f["dof_frictionloss"][ids] = nom["frictionloss"] * col(params.motor_friction_scale)
+        motor = col(params.motor_friction_scale)
+        f["dof_frictionloss"][ids] = nom["frictionloss"] * motor
+        if len(self._dampers):  # the same slip speed, the friction scaled
+            d = np.ix_(ids, self._dampers)
+            f["actuator_biasprm"][(*d, 2)] = nom["damper_bias2"] * motor
+            f["actuator_forcerange"][d] = nom["damper_range"] * motor[:, :, None]
         cells = np.ix_(ids, self._friction_geoms, np.array([0]))
         f["geom_friction"][cells] = col(params.friction)[:, :, None]
         self.delay[ids] = _numpy(params.delay_substeps).astype(np.int64)
@@ -105,7 +115,7 @@ class CpuPhysics:
         b.reset(ids, stage=mujoco.mjtStage.mjSTAGE_NONE)
         self._qpos[ids] = qpos
         self._qvel[ids] = qvel
-        self._ctrl[ids] = np.asarray(qpos)[:, self.sim.qpos_adr]
+        self._ctrl[ids, : self._joints] = np.asarray(qpos)[:, self.sim.qpos_adr]
         b.forward(ids)
 
     def get_state(self) -> np.ndarray:
@@ -120,8 +130,9 @@ class CpuPhysics:
         """Advance every environment one control step: the first ``delay`` physics steps still
         see ``previous`` targets (control latency), the rest see ``targets``."""
         late = self._substep < self.delay[:, None, None]
-        np.copyto(self._control, _numpy(targets)[:, None, :])
-        np.copyto(self._control, _numpy(previous)[:, None, :], where=late)
+        pd = self._control[:, :, : self._joints]
+        np.copyto(pd, _numpy(targets)[:, None, :])
+        np.copyto(pd, _numpy(previous)[:, None, :], where=late)
         if self.recorder is not None:
             self.recorder.append((self.batch.state.copy(), self._control.copy()))
         self.batch.rollout(self.decimation, self._control, record=())
@@ -139,7 +150,7 @@ class CpuPhysics:
         return PhysicsState(
             qpos=t(self._qpos),
             qvel=t(self._qvel),
-            joint_torque=t(self._force),
+            joint_torque=t(self._force[:, : self._joints]),  # the PD's; friction apart
             foot_contact=torch.as_tensor(contact, device=device),
             foot_force=t(force),
             foot_vel=t(vel),

@@ -21,8 +21,11 @@ How the parts map onto ``mujoco_warp`` 4.0:
   (C: 1e-8), so trajectories agree with the C backend closely but not bit for bit.
 * Contacts: ``NCONMAX`` contacts per world (a pool shared by all worlds) and ``NJMAX`` constraint
   rows per world (a hard per-world limit). Standing uses 10 contacts on the point soles (28 on
-  the model's capsules) and 69 rows (141): 4 pyramidal rows per contact + 29 dof friction-loss
-  rows; overflows are printed by Warp.
+  the model's capsules) and about 40 rows: 4 pyramidal rows per contact, plus 29 dof
+  friction-loss rows when ``motor_friction_model = "frictionloss"``; overflows are printed by Warp.
+* Motor friction as dampers (the default) is 29 more actuators after the PD's: their ``ctrl``
+  stays zero, ``actuator_forcerange`` is a batched field (the randomised friction), and
+  ``joint_torque`` reports the PD actuators only.
 * Resetting a subset: ``mjw.forward`` has no world mask, so :meth:`set_state` runs it on all
   worlds and restores ``actuator_force`` / ``sensordata`` of the untouched ones, which keeps them
   what the last physics step left (as C MuJoCo does). ``forward`` leaves the warm start alone.
@@ -47,7 +50,7 @@ from runlab.sim.model import SimModel
 from runlab.sim.state import RANDOMISED_FIELDS, PhysicsParams, PhysicsState
 
 NCONMAX = 64  # contacts per world: 2x the ~28 of a double stance, the rest for falls
-NJMAX = 320  # rows per world: 4 per contact at NCONMAX + 29 friction-loss + 29 joint limits
+NJMAX = 320  # rows per world: 4 per contact at NCONMAX + 29 friction-loss (if rows) + 29 limits
 
 
 def _numpy(x) -> np.ndarray:
@@ -89,7 +92,11 @@ class WarpPhysics:
             "gain": base.actuator_gainprm[:, 0].copy(),
             "bias2": base.actuator_biasprm[:, 2].copy(),
             "frictionloss": base.dof_frictionloss.copy(),
+            "damper_range": base.actuator_forcerange[sim.friction_actuators].copy(),
+            "damper_bias2": base.actuator_biasprm[sim.friction_actuators, 2].copy(),
         }
+        self._dampers = sim.friction_actuators
+        self._joints = sim.num_joints
         self._friction_geoms = np.append(sim.foot_geoms, sim.floor_geom)
         self.delay = np.zeros(num_envs, dtype=np.int64)
         self._use_previous = torch.zeros(decimation, num_envs, 1, dtype=torch.bool)
@@ -141,6 +148,10 @@ class WarpPhysics:
         host["actuator_biasprm"][ids, :, 2] = nom["bias2"] * kd
         fl = _numpy(params.motor_friction_scale).astype(np.float64)[:, None]
         host["dof_frictionloss"][ids] = nom["frictionloss"] * fl
+        if len(self._dampers):  # the same slip speed, the friction scaled
+            d = np.ix_(ids, self._dampers)
+            host["actuator_biasprm"][(*d, 2)] = nom["damper_bias2"] * fl
+            host["actuator_forcerange"][d] = nom["damper_range"] * fl[:, :, None]
         friction = _numpy(params.friction).astype(np.float64)[:, None]
         host["geom_friction"][ids[:, None], self._friction_geoms[None, :], 0] = friction
         self._warp_done()  # a replayed graph may still be reading the model
@@ -172,7 +183,7 @@ class WarpPhysics:
         self._warp_done()
         t["qpos"][ids] = qpos_t
         t["qvel"][ids] = self._tensor(qvel)
-        t["ctrl"][ids] = qpos_t[:, torch.as_tensor(self.sim.qpos_adr, device=tdev)]
+        t["ctrl"][ids, : self._joints] = qpos_t[:, torch.as_tensor(self.sim.qpos_adr, device=tdev)]
         self._torch_done()
         with wp.ScopedDevice(self.device):
             mjw.forward(self.model, self.data)
@@ -204,7 +215,8 @@ class WarpPhysics:
         see ``previous`` targets (control latency), the rest see ``targets``."""
         tgt, prev = self._tensor(targets), self._tensor(previous)
         self._warp_done()  # the last replay may still read the schedule
-        torch.where(self._use_previous, prev[None], tgt[None], out=self._t["sched"])
+        pd = self._t["sched"][..., : self._joints]  # the dampers' ctrl stays 0
+        pd.copy_(torch.where(self._use_previous, prev[None], tgt[None]))
         self._torch_done()
         with wp.ScopedDevice(self.device):
             self._launch()
@@ -241,7 +253,7 @@ class WarpPhysics:
         return PhysicsState(
             qpos=out(t["qpos"]),
             qvel=out(t["qvel"]),
-            joint_torque=out(t["actuator_force"]),
+            joint_torque=out(t["actuator_force"][:, : self._joints]),  # the PD's
             foot_contact=(sens[:, self._contact_idx] > 0.5).to(device),
             foot_force=out(sens[:, self._force_idx]),
             foot_vel=out(sens[:, self._vel_idx]),

@@ -26,6 +26,7 @@ RANDOMISED_FIELDS = (
     "body_inertia",
     "actuator_gainprm",
     "actuator_biasprm",
+    "actuator_forcerange",
     "dof_frictionloss",
     "geom_friction",
 )
