@@ -36,6 +36,7 @@ def test_the_shipped_profiles_name_real_stages_options_and_keys():
     assert long["train-policy"]["resume"] is True  # an interrupted overnight run continues
     steps = 4070 * 256 * 24  # iterations x environments x steps per environment
     assert "train.iterations=4070" in long["train-policy"]["set"] and steps >= 25_000_000
+    assert "actor.distribution_cfg.init_std=0.5" in long["train-policy"]["set"]  # wide exploration
 
 
 def _profile_file(tmp_path: Path, body: str, monkeypatch) -> None:
