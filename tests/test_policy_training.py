@@ -29,21 +29,28 @@ TINY = [
 ]
 
 
-def _train(tmp, name, iterations, gen, sim, resume=False):
-    pcfg = load_policy_config(overrides=[*TINY, f"train.iterations={iterations}"])
+# The feed-forward critic: the recurrent keys still in [critic] must not reach rsl_rl's MLPModel.
+MLP_CRITIC = ["critic.class_name=MLPModel", "algorithm.num_learning_epochs=1"]
+
+
+def _train(tmp, name, iterations, gen, sim, resume=False, extra=()):
+    pcfg = load_policy_config(overrides=[*TINY, *extra, f"train.iterations={iterations}"])
     return train_variant(pcfg, load_sim_config(), gen, "run", tmp / name, resume=resume, sim=sim)
 
 
-def test_resume_takes_the_same_next_step(tmp_path, tiny_generator, sim_model):
+@pytest.mark.parametrize("critic", [(), MLP_CRITIC], ids=["lstm_critic", "mlp_critic"])
+def test_resume_takes_the_same_next_step(tmp_path, tiny_generator, sim_model, critic):
     torch.set_num_threads(1)
-    straight = _train(tmp_path, "straight", 3, tiny_generator, sim_model)
-    _train(tmp_path, "split", 2, tiny_generator, sim_model)
-    resumed = _train(tmp_path, "split", 3, tiny_generator, sim_model, resume=True)
+    straight = _train(tmp_path, "straight", 3, tiny_generator, sim_model, extra=critic)
+    _train(tmp_path, "split", 2, tiny_generator, sim_model, extra=critic)
+    resumed = _train(tmp_path, "split", 3, tiny_generator, sim_model, resume=True, extra=critic)
     a = load_checkpoint(tmp_path / "straight" / "checkpoints" / "last.pt")
     b = load_checkpoint(tmp_path / "split" / "checkpoints" / "last.pt")
     assert a["iter"] == b["iter"] == 2
-    for key, value in a["actor_state_dict"].items():
-        torch.testing.assert_close(b["actor_state_dict"][key], value, rtol=0, atol=0, msg=key)
+    assert (a["critic_hidden"] is None) == bool(critic)  # a feed-forward critic has no state
+    for part in ("actor_state_dict", "critic_state_dict"):
+        for key, value in a[part].items():
+            torch.testing.assert_close(b[part][key], value, rtol=0, atol=0, msg=key)
     torch.testing.assert_close(b["env"]["physics"], a["env"]["physics"], rtol=0, atol=0)
     hist = json.loads((tmp_path / "split" / "history.json").read_text())["history"]
     assert [h["iteration"] for h in hist] == [0, 1, 2]

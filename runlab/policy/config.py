@@ -56,14 +56,27 @@ class PolicyConfig:
         cfg = copy.deepcopy(r["runner"])
         cfg.update(
             algorithm=copy.deepcopy(r["algorithm"]),
-            actor=copy.deepcopy(r["actor"]),
-            critic=copy.deepcopy(r["critic"]),
+            actor=_model_cfg(r["actor"]),
+            critic=_model_cfg(r["critic"]),
             save_interval=10
             ** 9,  # runlab writes its own full checkpoints (runlab.policy.checkpoint)
             run_name=run_name,
             check_for_nan=True,
         )
         return cfg
+
+
+_RNN_KEYS = ("rnn_type", "rnn_hidden_dim", "rnn_num_layers")
+
+
+def _model_cfg(section: dict[str, Any]) -> dict[str, Any]:
+    """A model's rsl_rl dict: the recurrent keys go to ``RNNModel`` only, so switching one
+    network to ``class_name = "MLPModel"`` needs no other edit."""
+    cfg = copy.deepcopy(section)
+    if cfg.get("class_name") != "RNNModel":
+        for key in _RNN_KEYS:
+            cfg.pop(key, None)
+    return cfg
 
 
 def _file_raw(name: str) -> dict[str, Any]:
